@@ -1,0 +1,1 @@
+"""Robot cells, sensor heads and URDFs shipped with drillnormal (data only)."""

@@ -1,0 +1,198 @@
+"""Sensor-head description files (TOML, millimetres and degrees).
+
+A head file holds either the paper parametrization or four full 3D beams::
+
+    name = "paper-nominal"
+
+    [sensor]                      # optional; these are the defaults
+    range_min_mm = 20.0
+    range_max_mm = 50.0
+    resolution_mm = 0.002
+    accuracy_mm = 0.006
+
+    [tool]                        # T_flange_tool; optional, default 150 mm along flange z
+    xyz_mm = [0.0, 0.0, 150.0]
+    abc_deg = [0.0, 0.0, 0.0]     # KUKA A-B-C
+
+    [paper]                       # either this table ...
+    angle_deg = [45.0, 45.0, 45.0, 45.0]
+    l12_mm = 83.0
+    l34_mm = 83.0
+    zero_z_mm = -24.7487          # optional; default: 35 mm reading on the tip plane
+    zero_z34_mm = -24.7487        # optional; pair 2's height if it differs (calibration finds it)
+
+    [[beam]]                      # ... or exactly four of these (tool frame)
+    origin_mm = [-41.5, 0.0, -24.7487]
+    direction = [0.7071, 0.0, 0.7071]
+
+Unknown keys are refused, with the key named.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import HeadError
+from ..head import NOMINAL_ANGLE, PaperParameters, SensorHead, SensorModel, default_T_flange_tool
+from ..spatial import abc_from_rotation, pose_from_xyzabc
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["dump_head", "head_from_dict", "head_to_toml", "load_head"]
+
+_TOP = {"name", "sensor", "tool", "paper", "beam", "calibration"}
+_SENSOR = {"range_min_mm", "range_max_mm", "resolution_mm", "accuracy_mm"}
+_TOOL = {"xyz_mm", "abc_deg"}
+_PAPER = {"angle_deg", "l12_mm", "l34_mm", "zero_z_mm", "zero_z34_mm"}
+_BEAM = {"origin_mm", "direction"}
+
+
+def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str, path: str | None) -> None:
+    for key in table:
+        if key not in allowed:
+            raise HeadError(
+                f"unknown key {key!r} in {where}; allowed: {', '.join(sorted(allowed))}", path=path, column=f"{where}.{key}" if where != "top level" else key
+            )
+
+
+def _vector(value: Any, n: int, key: str, path: str | None) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise HeadError(f"expected {n} numbers, got {value!r}", path=path, column=key, value=value) from None
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise HeadError(f"expected {n} finite numbers, got {value!r}", path=path, column=key, value=value)
+    return arr
+
+
+def _number(table: Mapping[str, Any], key: str, where: str, path: str | None, default: float | None = None) -> float:
+    if key not in table:
+        if default is None:
+            raise HeadError(f"missing key {key!r}", path=path, column=f"{where}.{key}")
+        return default
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise HeadError(f"expected a finite number, got {value!r}", path=path, column=f"{where}.{key}", value=value)
+    return float(value)
+
+
+def head_from_dict(data: Mapping[str, Any], path: str | None = None) -> SensorHead:
+    """Build a :class:`SensorHead` from a parsed head file (mm, deg)."""
+    _check_keys(data, _TOP, "top level", path)
+    sensor_t = data.get("sensor", {})
+    _check_keys(sensor_t, _SENSOR, "sensor", path)
+    sensor = SensorModel(
+        range_min=_number(sensor_t, "range_min_mm", "sensor", path, 20.0) * 1e-3,
+        range_max=_number(sensor_t, "range_max_mm", "sensor", path, 50.0) * 1e-3,
+        resolution=_number(sensor_t, "resolution_mm", "sensor", path, 0.002) * 1e-3,
+        accuracy=_number(sensor_t, "accuracy_mm", "sensor", path, 0.006) * 1e-3,
+    )
+    tool_t = data.get("tool", {})
+    _check_keys(tool_t, _TOOL, "tool", path)
+    if tool_t:
+        xyz = _vector(tool_t.get("xyz_mm", [0, 0, 0]), 3, "tool.xyz_mm", path) * 1e-3
+        abc = np.deg2rad(_vector(tool_t.get("abc_deg", [0, 0, 0]), 3, "tool.abc_deg", path))
+        T_flange_tool = pose_from_xyzabc(xyz, abc)
+    else:
+        T_flange_tool = default_T_flange_tool()
+    name = str(data.get("name", Path(path).stem if path else "head"))
+    has_paper, has_beams = "paper" in data, "beam" in data
+    if has_paper == has_beams:
+        raise HeadError("a head file needs exactly one of [paper] or four [[beam]] tables", path=path, column="paper/beam")
+    if has_paper:
+        p = data["paper"]
+        _check_keys(p, _PAPER, "paper", path)
+        angles = np.deg2rad(_vector(p.get("angle_deg"), 4, "paper.angle_deg", path))
+        zero_z = _number(p, "zero_z_mm", "paper", path, -35.0 * math.sin(NOMINAL_ANGLE)) * 1e-3
+        zero_z34 = _number(p, "zero_z34_mm", "paper", path) * 1e-3 if "zero_z34_mm" in p else None
+        params = PaperParameters(angles, _number(p, "l12_mm", "paper", path) * 1e-3, _number(p, "l34_mm", "paper", path) * 1e-3, zero_z, zero_z34)
+        return params.to_head(sensor=sensor, T_flange_tool=T_flange_tool, name=name)
+    beams = data["beam"]
+    if not isinstance(beams, list) or len(beams) != 4:
+        raise HeadError(f"need exactly 4 [[beam]] tables, got {len(beams) if isinstance(beams, list) else beams!r}", path=path, column="beam")
+    origins, directions = [], []
+    for i, b in enumerate(beams, start=1):
+        _check_keys(b, _BEAM, f"beam[{i}]", path)
+        origins.append(_vector(b.get("origin_mm"), 3, f"beam[{i}].origin_mm", path) * 1e-3)
+        directions.append(_vector(b.get("direction"), 3, f"beam[{i}].direction", path))
+    return SensorHead(np.array(origins), np.array(directions), sensor=sensor, T_flange_tool=T_flange_tool, name=name)
+
+
+def load_head(path: str | os.PathLike[str]) -> SensorHead:
+    """Read a head file. Raises :class:`HeadError` naming the file and key on bad input."""
+    path = str(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise HeadError("file not found", path=path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise HeadError(f"not valid TOML: {exc}", path=path) from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise HeadError(f"cannot read: {exc}", path=path) from None
+    if not data:
+        raise HeadError("empty head file", path=path)
+    return head_from_dict(data, path)
+
+
+def _fmt(v: np.ndarray | float, digits: int = 9) -> str:
+    if np.ndim(v) == 0:
+        return repr(round(float(v), digits))
+    return "[" + ", ".join(repr(round(float(x), digits)) for x in np.ravel(v)) + "]"
+
+
+def head_to_toml(head: SensorHead, comment: str = "", paper: bool | None = None) -> str:
+    """Serialize a head (mm, deg). ``paper=None`` writes [paper] when the head has paper parameters."""
+    use_paper = head.paper is not None if paper is None else paper
+    lines = [f"# {line}" for line in comment.splitlines()] if comment else []
+    s = head.sensor
+    T = head.T_flange_tool
+    lines += [
+        f"name = {head.name!r}".replace("'", '"'),
+        "",
+        "[sensor]",
+        f"range_min_mm = {_fmt(s.range_min * 1e3)}",
+        f"range_max_mm = {_fmt(s.range_max * 1e3)}",
+        f"resolution_mm = {_fmt(s.resolution * 1e3)}",
+        f"accuracy_mm = {_fmt(s.accuracy * 1e3)}",
+        "",
+        "[tool]  # T_flange_tool",
+        f"xyz_mm = {_fmt(T.translation * 1e3)}",
+        f"abc_deg = {_fmt(np.rad2deg(abc_from_rotation(T.rotation)), 12)}",
+        "",
+    ]
+    if use_paper:
+        p = head.paper if head.paper is not None else PaperParameters.from_head(head)
+        lines += [
+            "[paper]",
+            f"angle_deg = {_fmt(np.rad2deg(p.angles), 12)}",
+            f"l12_mm = {_fmt(p.l12 * 1e3)}",
+            f"l34_mm = {_fmt(p.l34 * 1e3)}",
+            f"zero_z_mm = {_fmt(p.zero_z * 1e3)}",
+        ]
+        if p.zero_z34 is not None:
+            lines.append(f"zero_z34_mm = {_fmt(p.zero_z34 * 1e3)}  # pair 2 zero points' height (from calibration)")
+    else:
+        for o, d in zip(head.origins, head.directions):
+            lines += ["[[beam]]", f"origin_mm = {_fmt(o * 1e3)}", f"direction = {_fmt(d, 15)}", ""]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def dump_head(head: SensorHead, path: str | os.PathLike[str], comment: str = "", paper: bool | None = None) -> None:
+    """Write a head file atomically (a temporary file renamed over the target)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(head_to_toml(head, comment, paper))
+    os.replace(tmp, path)
+
+

@@ -1,0 +1,279 @@
+"""Readings -> surface normal: the paper's declinations, a weighted plane fit, curved panels.
+
+Everything is vectorized over ``N`` reading sets: ``h`` is ``(N, 4)`` (or ``(4,)``) in
+metres, NaN for a missing reading. Results are in the tool frame.
+
+Methods:
+
+- ``"paper"`` -- the paper's closed form per pair. With the spots
+  :math:`Q_1, Q_2` of pair 1 in the x-z plane,
+
+  .. math:: \\tan\\theta_1 = \\frac{h_2\\sin\\alpha_2 - h_1\\sin\\alpha_1}{l_{12} - h_1\\cos\\alpha_1 - h_2\\cos\\alpha_2}
+
+  and likewise :math:`\\theta_2` from :math:`h_3, h_4`; :math:`\\tan^2\\theta = \\tan^2\\theta_1 + \\tan^2\\theta_2`.
+  Exact (no small-angle approximation); it assumes beams in their nominal planes.
+- ``"plane"`` (default) -- the four 3D spots of the (calibrated) beams, least-squares
+  plane :math:`z = a + b x + c y` weighted so that residuals are *reading* errors
+  (maximum likelihood for equal, independent reading noise). Gives the normal
+  :math:`n \\propto (b, c, -1)`, the distance :math:`a` from the tip to the surface
+  along the tool axis, and the fit residual (one redundant reading).
+- ``shape=CylinderShape(...)`` / ``SphereShape(...)`` -- a surface of known radius
+  is fitted instead of a plane, so the normal is the one where the tool axis meets
+  the skin, free of the chord bias of a plane through the spots.
+
+A set with one missing or out-of-range reading is solved from the other three
+(``status`` starts with ``"three_beam"``); with two or more it fails.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+from .head import PaperParameters, SensorHead
+from .surfaces import Cylinder, Sphere, Surface
+
+__all__ = ["CylinderShape", "NormalEstimate", "SphereShape", "declinations_from_normal", "estimate_normal", "normal_from_declinations"]
+
+_IRLS_ITERATIONS = 4
+_GN_ITERATIONS = 12
+
+
+@dataclass(frozen=True)
+class CylinderShape:
+    """A cylinder of known signed ``radius`` [m] (> 0 convex, like a fuselage seen from
+    outside; < 0 concave), axis along ``axis_tool`` (tool frame, roughly; only its part
+    perpendicular to the normal matters)."""
+
+    radius: float
+    axis_tool: tuple[float, float, float] = (1.0, 0.0, 0.0)
+
+    def surface(self, p_tool: np.ndarray, n_tool: np.ndarray) -> Surface:
+        """The cylinders through ``p_tool`` ``(N, 3)`` with outward normal ``n_tool`` there."""
+        u = np.asarray(self.axis_tool, dtype=float)
+        u = u - np.sum(u * n_tool, axis=-1, keepdims=True) * n_tool
+        return Cylinder(p_tool - self.radius * n_tool, u, abs(self.radius), convex=self.radius > 0)
+
+
+@dataclass(frozen=True)
+class SphereShape:
+    """A sphere of known signed ``radius`` [m] (> 0 convex, < 0 concave)."""
+
+    radius: float
+
+    def surface(self, p_tool: np.ndarray, n_tool: np.ndarray) -> Surface:
+        """The spheres through ``p_tool`` ``(N, 3)`` with outward normal ``n_tool`` there."""
+        return Sphere(p_tool - self.radius * n_tool, abs(self.radius), convex=self.radius > 0)
+
+
+Shape = CylinderShape | SphereShape
+
+
+@dataclass(frozen=True)
+class NormalEstimate:
+    """Normals of ``N`` reading sets (tool frame).
+
+    Attributes:
+        normal_tool: outward unit normals ``(N, 3)`` (pointing back at the tool); NaN on failure.
+        theta1: declination in the x-z plane [rad], positive toward P2 (+x).
+        theta2: declination in the y-z plane [rad], positive toward P4 (+y).
+        theta: angle between the normal and -z_tool [rad].
+        distance: from the tool tip along +z_tool to the surface [m].
+        residual: reading-space fit residual [m] (NaN when nothing is redundant).
+        beams_used: ``(N, 4)`` mask of the readings used.
+        status: per set, ``"ok"``, ``"three_beam: <reason>"`` or ``"failed: <reason>"``.
+        method: ``"paper"`` or ``"plane"``, with ``"+cylinder"``/``"+sphere"`` for curved fits.
+    """
+
+    normal_tool: np.ndarray
+    theta1: np.ndarray
+    theta2: np.ndarray
+    theta: np.ndarray
+    distance: np.ndarray
+    residual: np.ndarray
+    beams_used: np.ndarray
+    status: tuple[str, ...]
+    method: str
+
+    @property
+    def ok(self) -> np.ndarray:
+        """``(N,)`` mask of the sets that gave a normal (three-beam ones included)."""
+        return np.all(np.isfinite(self.normal_tool), axis=1)
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+
+def normal_from_declinations(theta1: np.ndarray, theta2: np.ndarray) -> np.ndarray:
+    """Outward unit normal :math:`n \\propto (\\tan\\theta_1, \\tan\\theta_2, -1)`."""
+    n = np.stack([np.tan(theta1), np.tan(theta2), -np.ones_like(np.asarray(theta1, dtype=float))], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def declinations_from_normal(normal_tool: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(theta1, theta2, theta)`` [rad] of outward normals ``(..., 3)``."""
+    n = np.asarray(normal_tool, dtype=float)
+    up = -n[..., 2]
+    theta1 = np.arctan2(n[..., 0], up)
+    theta2 = np.arctan2(n[..., 1], up)
+    theta = np.arctan2(np.hypot(n[..., 0], n[..., 1]), up)
+    return theta1, theta2, theta
+
+
+def _statuses(h: np.ndarray, valid: np.ndarray) -> tuple[str, ...]:
+    out = []
+    for row_h, row_ok in zip(h, valid):
+        problems = [f"h{i + 1} {'missing' if np.isnan(v) else 'out of range'}" for i, (v, ok) in enumerate(zip(row_h, row_ok)) if not ok]
+        if not problems:
+            out.append("ok")
+        elif len(problems) == 1:
+            out.append(f"three_beam: {problems[0]}")
+        else:
+            out.append(f"failed: {', '.join(problems)}")
+    return tuple(out)
+
+
+def _solve3(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Batched 3x3 solve, NaN where singular."""
+    det = np.linalg.det(M)
+    good = np.abs(det) > 1e-30
+    out = np.full(v.shape, np.nan)
+    if np.any(good):
+        out[good] = np.linalg.solve(M[good], v[good][..., None])[..., 0]
+    return out
+
+
+def _plane_fit(head: SensorHead, h: np.ndarray, used: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reading-weighted plane ``z = a + b x + c y`` through the used spots.
+
+    Iteratively reweighted: a spot's z-residual is its reading residual times
+    :math:`g_i = d_{iz} - b\\,d_{ix} - c\\,d_{iy}`, so weights :math:`1/g_i^2` make the
+    fit minimize reading errors. Returns ``params (N, 3)`` and the reading residuals ``(N, 4)``.
+    """
+    spots = head.spots(np.where(used, h, 0.0))
+    A = np.concatenate([np.ones(spots.shape[:-1] + (1,)), spots[..., :2]], axis=-1)  # (N, 4, 3)
+    z = spots[..., 2]
+    d = head.directions
+    params = np.zeros((len(h), 3))
+    for _ in range(_IRLS_ITERATIONS):
+        g = d[:, 2] - params[:, 1:2] * d[:, 0] - params[:, 2:3] * d[:, 1]
+        w = np.where(used, 1.0 / g**2, 0.0)
+        Aw = A * w[..., None]
+        params = _solve3(np.einsum("nki,nkj->nij", Aw, A), np.einsum("nki,nk->ni", Aw, z))
+    g = d[:, 2] - params[:, 1:2] * d[:, 0] - params[:, 2:3] * d[:, 1]
+    r_h = (z - np.einsum("nkj,nj->nk", A, params)) / g
+    return params, np.where(used, r_h, 0.0)
+
+
+def _shape_surface(shape: Shape, params: np.ndarray) -> Surface:
+    p = np.zeros((len(params), 3))
+    p[:, 2] = params[:, 0]
+    return shape.surface(p, normal_from_declinations(np.arctan(params[:, 1]), np.arctan(params[:, 2])))
+
+
+def _shape_fit(head: SensorHead, h: np.ndarray, used: np.ndarray, shape: Shape, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton on the reading residuals of a known-radius surface.
+
+    Parameters ``(a, b, c)``: the surface meets the tool axis at z = a with outward
+    normal :math:`\\propto (b, c, -1)` there. Started from the plane fit.
+    """
+    steps = np.array([1e-7, 1e-7, 1e-7])
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        return np.where(used, head.distances(_shape_surface(shape, x)) - np.where(used, h, 0.0), 0.0)
+
+    x = params.copy()
+    active = np.all(np.isfinite(x), axis=1)
+    for _ in range(_GN_ITERATIONS):
+        if not np.any(active):
+            break
+        xa = x[active]
+        r = residual(xa)
+        J = np.stack([(residual(xa + np.eye(3)[k] * steps[k]) - r) / steps[k] for k in range(3)], axis=-1)
+        dx = _solve3(np.einsum("nki,nkj->nij", J, J), -np.einsum("nki,nk->ni", J, r))
+        x[active] = xa + np.nan_to_num(dx)
+        done = np.max(np.abs(np.nan_to_num(dx, nan=0.0)), axis=1) < 1e-14
+        idx = np.flatnonzero(active)
+        active[idx[done]] = False
+    r = residual(x)
+    return x, r
+
+
+def _paper(head: SensorHead, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form declinations and the axis distance of each pair (paper model)."""
+    p = PaperParameters.from_head(head)
+    c, s = np.cos(p.angles), np.sin(p.angles)
+    h1, h2, h3, h4 = h.T
+    t1 = np.arctan2(h2 * s[1] - h1 * s[0], p.l12 - h1 * c[0] - h2 * c[1])
+    t2 = np.arctan2(h4 * s[3] - h3 * s[2], p.l34 - h3 * c[2] - h4 * c[3])
+    # where each pair's surface line crosses the tool axis (x = 0, resp. y = 0)
+    a12 = p.zero_z + h1 * s[0] + np.tan(t1) * (p.l12 / 2 - h1 * c[0])
+    a34 = p.zero_z + h3 * s[2] + np.tan(t2) * (p.l34 / 2 - h3 * c[2])
+    return np.stack([t1, t2], axis=1), np.stack([a12, a34], axis=1)
+
+
+def estimate_normal(
+    head: SensorHead,
+    h: np.ndarray,
+    method: str = "plane",
+    shape: Shape | None = None,
+    max_residual: float | None = None,
+) -> NormalEstimate:
+    """Surface normals from reading sets.
+
+    Args:
+        head: the (calibrated) sensor head.
+        h: readings ``(N, 4)`` or ``(4,)`` [m]; NaN = no reading.
+        method: ``"plane"`` (default) or ``"paper"``.
+        shape: a known-radius surface model for curved panels (plane method only).
+        max_residual: if given, a set whose fit residual exceeds it [m] fails with
+            a status saying so (a curved, dirty or obstructed surface).
+    """
+    if method not in ("plane", "paper"):
+        raise InputError(f"unknown method {method!r}; use 'plane' or 'paper'", column="method", value=method)
+    if method == "paper" and shape is not None:
+        raise InputError("the paper method has no curved-surface model; use method='plane' with a shape", column="method")
+    h = np.atleast_2d(np.asarray(h, dtype=float))
+    if h.ndim != 2 or h.shape[1] != 4:
+        raise InputError(f"readings must have 4 columns, got shape {h.shape}", column="h")
+    valid = head.in_range(h)
+    status = list(_statuses(h, valid))
+    n_valid = valid.sum(axis=1)
+    usable = n_valid >= 3
+    used = valid & usable[:, None]
+
+    params, r_h = _plane_fit(head, h, used)
+    label = "plane"
+    if shape is not None:
+        params, r_h = _shape_fit(head, h, used, shape, params)
+        label = f"plane+{'cylinder' if isinstance(shape, CylinderShape) else 'sphere'}"
+    theta12 = np.arctan(params[:, 1:3])
+    distance = params[:, 0]
+    with np.errstate(invalid="ignore"):
+        residual = np.where(n_valid == 4, np.sqrt(np.sum(r_h**2, axis=1)), np.nan)
+
+    if method == "paper":
+        label = "paper"
+        full = n_valid == 4
+        t_paper, a_paper = _paper(head, np.where(valid, h, 0.0))
+        theta12 = np.where(full[:, None], t_paper, theta12)  # three-beam sets fall back to the plane
+        distance = np.where(full, a_paper.mean(axis=1), distance)
+        residual = np.where(full, np.abs(a_paper[:, 0] - a_paper[:, 1]) / 2, np.nan)
+
+    normal = normal_from_declinations(theta12[:, 0], theta12[:, 1])
+    bad = ~usable | ~np.all(np.isfinite(normal), axis=1)
+    if max_residual is not None:
+        with np.errstate(invalid="ignore"):
+            high = residual > max_residual
+        for i in np.flatnonzero(high & ~bad):
+            status[i] = f"failed: fit residual {residual[i] * 1e3:.4f} mm > {max_residual * 1e3:.4f} mm (curved, dirty or obstructed surface)"
+        bad |= high
+    for i in np.flatnonzero(bad & usable):
+        if status[i] == "ok" or status[i].startswith("three_beam"):
+            status[i] = "failed: degenerate spots (no plane through them)"
+    normal[bad] = np.nan
+    theta1, theta2, theta = declinations_from_normal(normal)
+    distance = np.where(bad, np.nan, distance)
+    return NormalEstimate(normal, theta1, theta2, theta, distance, residual, used, tuple(status), label)

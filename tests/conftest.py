@@ -1,0 +1,51 @@
+"""Shared fixtures: seeded RNGs and the heads the tests build on."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from drillnormal.head import PaperParameters, SensorHead, nominal_paper_head
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20261213)
+
+
+@pytest.fixture
+def nominal() -> SensorHead:
+    return nominal_paper_head()
+
+
+@pytest.fixture
+def paper_measured_head() -> SensorHead:
+    """The paper's measured head: Angle1..4 = 44.4309/44.3748/44.3748/44.4309 deg, l = 83.1854 mm."""
+    p = PaperParameters(np.deg2rad([44.4309, 44.3748, 44.3748, 44.4309]), 0.0831854, 0.0831854, PaperParameters.nominal().zero_z)
+    return p.to_head(name="paper-measured")
+
+
+def perturbed_head(rng: np.random.Generator, angle_sd_deg: float = 0.6, spacing_mm: float = 0.2, out_of_plane_deg: float = 0.3, disk_deg: float = 0.3) -> SensorHead:
+    """A head with installation errors of every kind the paper lists (built by construction)."""
+    nominal = nominal_paper_head()
+    p = PaperParameters(
+        np.deg2rad(45.0 + rng.normal(0.0, angle_sd_deg, 4)),
+        0.083 + spacing_mm * 1e-3,
+        0.083 - spacing_mm * 1e-3,
+        nominal.paper.zero_z,
+    )
+    head = p.to_head()
+    o, d = head.origins.copy(), head.directions.copy()
+    for i in range(4):  # out-of-plane tilt: rotate each beam about its in-plane perpendicular
+        side = np.cross(d[i], [0.0, 0.0, 1.0])
+        side /= np.linalg.norm(side)
+        d[i] = pin.exp3(np.cross(d[i], side) * np.deg2rad(out_of_plane_deg) * rng.normal()) @ d[i]
+    Rz = pin.exp3(np.array([0.0, 0.0, np.deg2rad(disk_deg)]))  # installation disk rotated about the tool axis
+    o = o @ Rz.T + rng.normal(0.0, 50e-6, (4, 3))
+    return nominal.with_beams(o, d @ Rz.T, name="perturbed")
+
+
+@pytest.fixture
+def perturbed(rng: np.random.Generator) -> SensorHead:
+    return perturbed_head(rng)
