@@ -20,9 +20,7 @@ ORDER = [
     "spatial",
     "surfaces",
     "head",
-    "io.headfile",
-    "io.resources",
-    "io.tables",
+    "io.",
     "normal",
     "calibration",
     "posture",
@@ -117,3 +115,19 @@ def test_every_exported_name_resolves():
         for name in getattr(module, "__all__", ()):
             assert hasattr(module, name), f"{info.name}.__all__ lists {name!r}, which does not exist"
     assert drillnormal.__all__ == sorted(drillnormal.__all__)
+
+
+def test_every_subpackage_ships_in_the_wheel():
+    """pyproject lists packages explicitly: a new subpackage must be added there."""
+    import sys
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    root = SRC.parent.parent / "pyproject.toml"
+    if not root.exists():  # installed from a wheel: nothing to compare
+        return
+    listed = set(tomllib.loads(root.read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(SRC.parent).parts) for p in SRC.rglob("__init__.py")}
+    assert found <= listed, f"packages missing from pyproject.toml: {sorted(found - listed)}"

@@ -28,6 +28,7 @@ A set with one missing or out-of-range reading is solved from the other three
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -45,16 +46,22 @@ _GN_ITERATIONS = 12
 class CylinderShape:
     """A cylinder of known signed ``radius`` [m] (> 0 convex, like a fuselage seen from
     outside; < 0 concave), axis along ``axis_tool`` (tool frame, roughly; only its part
-    perpendicular to the normal matters)."""
+    perpendicular to the normal matters): one ``(3,)`` direction, or ``(N, 3)``, one per
+    reading set (a program's targets see the panel axis in different tool frames)."""
 
     radius: float
-    axis_tool: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    axis_tool: tuple[float, float, float] | np.ndarray = (1.0, 0.0, 0.0)
 
     def surface(self, p_tool: np.ndarray, n_tool: np.ndarray) -> Surface:
         """The cylinders through ``p_tool`` ``(N, 3)`` with outward normal ``n_tool`` there."""
         u = np.asarray(self.axis_tool, dtype=float)
         u = u - np.sum(u * n_tool, axis=-1, keepdims=True) * n_tool
         return Cylinder(p_tool - self.radius * n_tool, u, abs(self.radius), convex=self.radius > 0)
+
+    def take(self, index: np.ndarray) -> CylinderShape:
+        """The shape for a subset of the reading sets."""
+        u = np.asarray(self.axis_tool, dtype=float)
+        return self if u.ndim == 1 else CylinderShape(self.radius, u[index])
 
 
 @dataclass(frozen=True)
@@ -66,6 +73,10 @@ class SphereShape:
     def surface(self, p_tool: np.ndarray, n_tool: np.ndarray) -> Surface:
         """The spheres through ``p_tool`` ``(N, 3)`` with outward normal ``n_tool`` there."""
         return Sphere(p_tool - self.radius * n_tool, abs(self.radius), convex=self.radius > 0)
+
+    def take(self, index: np.ndarray) -> SphereShape:
+        """The shape for a subset of the reading sets (the same sphere)."""
+        return self
 
 
 Shape = CylinderShape | SphereShape
@@ -97,7 +108,7 @@ class NormalEstimate:
     status: tuple[str, ...]
     method: str
 
-    @property
+    @cached_property
     def ok(self) -> np.ndarray:
         """``(N,)`` mask of the sets that gave a normal (three-beam ones included)."""
         return np.all(np.isfinite(self.normal_tool), axis=1)
@@ -180,24 +191,26 @@ def _shape_fit(head: SensorHead, h: np.ndarray, used: np.ndarray, shape: Shape, 
     normal :math:`\\propto (b, c, -1)` there. Started from the plane fit.
     """
     steps = np.array([1e-7, 1e-7, 1e-7])
+    h0 = np.where(used, h, 0.0)
 
-    def residual(x: np.ndarray) -> np.ndarray:
-        return np.where(used, head.distances(_shape_surface(shape, x)) - np.where(used, h, 0.0), 0.0)
+    def residual(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        predicted = head.distances(_shape_surface(shape.take(idx), x))
+        return np.where(used[idx], predicted - h0[idx], 0.0)
 
     x = params.copy()
-    active = np.all(np.isfinite(x), axis=1)
+    active = np.flatnonzero(np.all(np.isfinite(x), axis=1))
     for _ in range(_GN_ITERATIONS):
-        if not np.any(active):
+        if active.size == 0:
             break
         xa = x[active]
-        r = residual(xa)
-        J = np.stack([(residual(xa + np.eye(3)[k] * steps[k]) - r) / steps[k] for k in range(3)], axis=-1)
-        dx = _solve3(np.einsum("nki,nkj->nij", J, J), -np.einsum("nki,nk->ni", J, r))
-        x[active] = xa + np.nan_to_num(dx)
-        done = np.max(np.abs(np.nan_to_num(dx, nan=0.0)), axis=1) < 1e-14
-        idx = np.flatnonzero(active)
-        active[idx[done]] = False
-    r = residual(x)
+        r = residual(xa, active)
+        J = np.stack([(residual(xa + np.eye(3)[k] * steps[k], active) - r) / steps[k] for k in range(3)], axis=-1)
+        dx = np.nan_to_num(_solve3(np.einsum("nki,nkj->nij", J, J), -np.einsum("nki,nk->ni", J, r)))
+        x[active] = xa + dx
+        active = active[np.max(np.abs(dx), axis=1) >= 1e-14]
+    finite = np.flatnonzero(np.all(np.isfinite(x), axis=1))
+    r = np.zeros_like(h0)
+    r[finite] = residual(x[finite], finite)
     return x, r
 
 

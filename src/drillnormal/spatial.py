@@ -70,15 +70,17 @@ def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     For opposite vectors any axis perpendicular to ``a`` is minimal; the one
     closest to the x axis is used.
     """
-    a = np.asarray(a, dtype=float) / np.linalg.norm(a)
-    b = np.asarray(b, dtype=float) / np.linalg.norm(b)
-    axis = np.cross(a, b)
-    s = np.linalg.norm(axis)
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    a = a / np.sqrt(a @ a)
+    b = b / np.sqrt(b @ b)
+    axis = pin.skew(a) @ b  # a x b
+    s = np.sqrt(axis @ axis)
     angle = np.arctan2(s, float(a @ b))
     if s < 1e-15:
         if angle < 1.0:
             return np.eye(3)
         e = np.eye(3)[int(np.argmin(np.abs(a)))]
-        axis = np.cross(a, e)
-        s = np.linalg.norm(axis)
+        axis = pin.skew(a) @ e
+        s = np.sqrt(axis @ axis)
     return pin.exp3(axis / s * angle)

@@ -1,0 +1,109 @@
+"""Benchmark of program correction end to end: normals, posture, IK, rows and the CSV file.
+
+The workload is a synthetic fuselage panel in front of the UR10 cell with a square grid of
+``n`` drill targets; the real panel is displaced from CAD by ~2 deg and 2 mm, readings carry
+the sensors' noise and resolution. Measured in the same run:
+
+- the library path (one vectorized normal call, warm-started IK, rows, atomic CSV write), at
+  ``n / 10`` and ``n`` targets, to show the time is linear in ``n``;
+- a baseline on a subset: normals one set at a time and IK cold-started from the home
+  configuration for every target.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..io.tables import write_table
+from ..normal import CylinderShape
+from ..program.correct import CorrectionOptions, correct_program
+from ..program.panel import Panel, grid_program, small_rotation, surface_in_tool_frames
+from .virtual import Readout
+from ..program.records import correction_columns, correction_rows
+from ..robots import Robot, load_cell
+
+__all__ = ["bench_correct", "demo_panel", "displaced"]
+
+RADIUS = 0.8  #: panel radius [m]
+
+
+def demo_panel() -> Panel:
+    """A fuselage-like skin (R = 0.8 m, axis along base x) below the UR10's home tool pose."""
+    return Panel(np.array([0.65, 0.15, 0.35]), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), RADIUS)
+
+
+def displaced(panel: Panel, angle: float = np.deg2rad(2.0), offset: float = 2e-3) -> Panel:
+    """The real panel: turned by ``angle`` about a horizontal axis through its apex, lifted ``offset``."""
+    R = small_rotation(np.array([1.0, 1.0, 0.0]), angle)
+    return panel.moved(pin.SE3(R, panel.apex - R @ panel.apex + offset * panel.outward))
+
+
+def _workload(robot: Robot, n: int, rng: np.random.Generator):
+    side = int(np.ceil(np.sqrt(n)))
+    pitch = min(0.01, 0.4 / max(side - 1, 1))
+    program = grid_program(demo_panel(), side, side, pitch)
+    keep = np.arange(n)
+    program = type(program)(
+        tuple(program.ids[i] for i in keep), program.xyz[keep], program.abc[keep], tuple(program.extra[i] for i in keep), program.extra_columns, "bench"
+    )
+    h = Readout.from_sensor(robot.head.sensor).read(robot.head.readings(surface_in_tool_frames(program, displaced(demo_panel()).surface())), robot.head.sensor, rng)
+    R = np.array([program.pose(i).rotation for i in range(n)])
+    shape = CylinderShape(RADIUS, np.einsum("nji,j->ni", R, demo_panel().axis))
+    return program, h, shape
+
+
+def _library(robot: Robot, n: int, rng: np.random.Generator, folder: Path) -> dict[str, float]:
+    program, h, shape = _workload(robot, n, rng)
+    t0 = time.perf_counter()
+    run = correct_program(robot, robot.head, program, h, CorrectionOptions(shape=shape))
+    rows = correction_rows(run, robot, program)
+    write_table(folder / f"corrected_{n}.csv", correction_columns(robot, program), rows)
+    elapsed = time.perf_counter() - t0
+    counts = run.counts()
+    return {"n": n, "seconds": elapsed, "per_target_ms": 1e3 * elapsed / n, "ok": counts["ok"], "ok_rate": counts["ok"] / n}
+
+
+def _baseline(robot: Robot, n: int, rng: np.random.Generator) -> dict[str, float]:
+    from ..ik import IKSolver
+    from ..normal import estimate_normal
+    from ..posture import target_pose
+
+    program, h, shape = _workload(robot, n, rng)
+    solver = IKSolver(robot)
+    ok = 0
+    t0 = time.perf_counter()
+    for i in range(n):
+        est = estimate_normal(robot.head, h[i], shape=shape.take(np.array([i])))
+        if not est.ok[0]:
+            continue
+        target = target_pose(program.pose(i), est.normal_tool[0])
+        ok += solver.solve(target.T_base_tool, robot.q_home).converged
+    elapsed = time.perf_counter() - t0
+    return {"n": n, "seconds": elapsed, "per_target_ms": 1e3 * elapsed / n, "ok": ok, "ok_rate": ok / n}
+
+
+def bench_correct(n: int = 10_000, baseline_n: int = 500, seed: int = 0, cell: str = "ur10") -> dict[str, object]:
+    """Run the benchmark; returns figures (ms, s) and ratios."""
+    robot = load_cell(cell)
+    rng = np.random.default_rng(seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        small = _library(robot, max(n // 10, 1), rng, Path(tmp))
+        full = _library(robot, n, rng, Path(tmp))
+    base = _baseline(robot, min(baseline_n, n), rng)
+    return {
+        "cell": cell,
+        "n": n,
+        "seconds": full["seconds"],
+        "per_target_ms": full["per_target_ms"],
+        "ok_rate": full["ok_rate"],
+        "target_seconds": 10.0 * n / 10_000,
+        "meets_target": full["per_target_ms"] <= 1.0,
+        "linearity": {"n_small": small["n"], "per_target_ms_small": small["per_target_ms"], "ratio_per_target_full_to_small": full["per_target_ms"] / small["per_target_ms"]},
+        "baseline": {**base, "what": "normals one set at a time, IK cold-started from home for every target"},
+        "speedup_vs_baseline": base["per_target_ms"] / full["per_target_ms"],
+    }

@@ -1,0 +1,166 @@
+"""The main job on embedded defaults, end to end in software.
+
+A UR10 cell carries a sensor head with installation errors of the paper's size and realistic
+sensor noise. The head is calibrated on simulated blocks; a drill program of a grid of holes on a
+fuselage-like panel (R = 0.8 m) is measured on the *real* panel, displaced from CAD by about 2 deg
+and 2 mm; the program is corrected; the report, the robot programs (KRL, RAPID) and the files a
+user would hand over are written. Because the truth is known here, the demo also reports the
+true perpendicularity error of every drilled hole, with the calibrated and with the nominal head.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..calibration import block_plane, calibrate, read_calibration_csv
+from ..io.headfile import dump_head
+from ..io.programfile import POSE_COLUMNS, DrillProgram, read_program, read_program_readings
+from ..io.tables import READING_COLUMNS, write_table
+from ..normal import CylinderShape
+from ..program.correct import CorrectionOptions, CorrectionRun, correct_program
+from ..program.export import krl_dat, rapid_module, write_text_atomic
+from ..program.panel import Panel, grid_program, small_rotation, surface_in_tool_frames
+from ..program.records import correction_columns, correction_rows, summary
+from ..program.report import write_report
+from ..robots import Robot, load_cell
+from ..spatial import xyzabc_from_pose
+from ..surfaces import Cylinder
+from .correct import RADIUS, demo_panel, displaced
+from .virtual import InstallationErrors, Readout, VirtualHead, simulate_blocks, write_blocks_csv
+
+__all__ = ["DemoResult", "run_demo"]
+
+PLAN = "azimuth-sweep"  #: the calibration plan the demo runs (see docs/accuracy.md)
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """What the demo did, and where its files went."""
+
+    folder: Path
+    files: dict[str, Path]
+    summary: dict
+    calibration: dict
+    true_error_deg: dict
+
+
+def _program_with_specials(panel: Panel) -> DrillProgram:
+    """A 5 x 7 grid plus a target whose CAD orientation is 7 deg off (refused) and one out of reach."""
+    grid = grid_program(panel, 5, 7, 0.04)
+    T_bad = grid.pose(3)
+    T_bad = pin.SE3(T_bad.rotation @ small_rotation(np.array([1.0, 0.0, 0.0]), np.deg2rad(7.0)), T_bad.translation)
+    far = pin.SE3(grid.pose(0).rotation, np.array([1.9, 0.0, 0.3]))
+    xyz, abc = [grid.xyz], [grid.abc]
+    for T in (T_bad, far):
+        p, a = xyzabc_from_pose(T)
+        xyz.append(p[None])
+        abc.append(a[None])
+    ids = (*grid.ids, "CAD_OFF_7DEG", "FAR_AWAY")
+    extra = (*grid.extra, {"row": "", "col": ""}, {"row": "", "col": ""})
+    return DrillProgram(ids, np.vstack(xyz), np.vstack(abc), extra, grid.extra_columns, "demo")
+
+
+def _write_program(path: Path, program: DrillProgram) -> None:
+    rows = []
+    for i, tid in enumerate(program.ids):
+        values = [*(program.xyz[i] * 1e3), *np.rad2deg(program.abc[i])]
+        rows.append({"id": tid, **dict(zip(POSE_COLUMNS, values)), **program.extra[i]})
+    write_table(path, ["id", *POSE_COLUMNS, *program.extra_columns], rows)
+
+
+def _write_readings(path: Path, program: DrillProgram, h: np.ndarray) -> None:
+    rows = [{"id": tid, **{c: h[i, k] * 1e3 for k, c in enumerate(READING_COLUMNS)}} for i, tid in enumerate(program.ids)]
+    write_table(path, ["id", *READING_COLUMNS], rows)
+
+
+def true_axis_errors(run: CorrectionRun, real: Cylinder) -> np.ndarray:
+    """Per ok target: angle [rad] between the corrected tool axis and the real skin's normal
+    where that axis pierces the skin (NaN for the others)."""
+    out = np.full(len(run.targets), np.nan)
+    for i, t in enumerate(run.targets):
+        if t.T_base_tool is None:
+            continue
+        z = t.T_base_tool.rotation[:, 2]
+        start = t.T_base_tool.translation - 0.05 * z
+        s = real.intersect(start[None], z[None])[0]
+        if np.isfinite(s):
+            n = real.normal_at((start + s * z)[None])[0]
+            out[i] = np.arctan2(np.linalg.norm(np.cross(z, -n)), float(z @ -n))
+    return out
+
+
+def _stats_deg(x: np.ndarray) -> dict[str, float | None]:
+    x = np.rad2deg(x[np.isfinite(x)])
+    return {"n": int(x.size), "mean": float(x.mean()) if x.size else None, "max": float(x.max()) if x.size else None}
+
+
+def run_demo(folder: str | Path = "drillnormal-demo", seed: int = 2026, robot: Robot | None = None) -> DemoResult:
+    """Run the demo, writing its files into ``folder``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    robot = robot or load_cell("ur10")
+    nominal = robot.head
+    files: dict[str, Path] = {}
+
+    # 1. the real head, and its calibration on simulated blocks
+    errors = InstallationErrors.random(rng)
+    real_head = VirtualHead(errors.apply(nominal.paper, nominal.sensor), Readout.from_sensor(nominal.sensor), errors)
+    files["blocks"] = folder / "blocks.csv"
+    write_blocks_csv(files["blocks"], simulate_blocks(real_head, PLAN, rng))
+    blocks = read_calibration_csv(str(files["blocks"]))
+    cal = calibrate(blocks, "full", start=nominal)
+    cal_paper = calibrate(blocks, "paper", start=nominal)
+    files["head"] = folder / "calibrated_head.toml"
+    dump_head(cal.head, files["head"], comment=f"drillnormal demo: full calibration on {PLAN} blocks (seed {seed})")
+
+    # 2. the program and the readings taken on the real (displaced) panel
+    panel = demo_panel()
+    real = displaced(panel).surface()
+    program = _program_with_specials(panel)
+    h = real_head.read(surface_in_tool_frames(program, real), rng)
+    h[5, 1] = np.nan  # spot 2 of target 6 fell into an existing hole
+    # FAR_AWAY lies beyond the arm's reach; its readings were taken on a flat fixture tilted 1 deg
+    h[-1] = real_head.read(block_plane(np.deg2rad(1.0), np.deg2rad(30.0), 0.0), rng)
+    files["program"], files["readings"] = folder / "program.csv", folder / "readings.csv"
+    _write_program(files["program"], program)
+    _write_readings(files["readings"], program, h)
+
+    # 3. correction, through the same files and readers as `drillnormal correct`
+    program = read_program(files["program"])
+    h, reading_extra, reading_cols = read_program_readings(files["readings"], program)
+    R = np.array([program.pose(i).rotation for i in range(len(program))])
+    shape = CylinderShape(RADIUS, np.einsum("nji,j->ni", R, panel.axis))
+    options = CorrectionOptions(shape=shape)
+    run = correct_program(robot, cal.head, program, h, options)
+    rows = correction_rows(run, robot, program, reading_extra)
+    files["corrected"] = folder / "corrected.csv"
+    write_table(files["corrected"], correction_columns(robot, program, reading_cols), rows)
+    files["krl"], files["rapid"] = folder / "corrected.dat", folder / "corrected.mod"
+    write_text_atomic(files["krl"], krl_dat(run, robot))
+    write_text_atomic(files["rapid"], rapid_module(run, robot))
+    info = summary(run, rows)
+    for p in write_report(folder / "report", info, rows):
+        files[p.stem] = p
+
+    # 4. what only a simulation can show: the true error of every hole
+    uncal = correct_program(robot, nominal, program, h, options)
+    before = np.array([t.theta_before for t in run.targets])
+    truth = {
+        "calibrated_full": _stats_deg(true_axis_errors(run, real)),
+        "nominal_head": _stats_deg(true_axis_errors(uncal, real)),
+        "theta_before": _stats_deg(before),
+    }
+    calib = {
+        "plan": PLAN,
+        "rows": int(len(blocks.h)),
+        "residual_rms_mm": cal.residual_rms * 1e3,
+        "paper_residual_rms_mm": cal_paper.residual_rms * 1e3,
+        "rejected_rows": list(cal.rejected_rows),
+        "errors_deg": {"angles": np.rad2deg(errors.angles).round(3).tolist(), "out_of_plane": np.rad2deg(errors.out_of_plane).round(3).tolist(), "disk": round(float(np.rad2deg(errors.disk)), 3)},
+    }
+    return DemoResult(folder, files, info, calib, truth)

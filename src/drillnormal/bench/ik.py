@@ -1,0 +1,218 @@
+"""IK benchmark: scenarios near / drilling / far, our solver beside baselines measured in the same run.
+
+Scenarios (one robot, seeded):
+
+- ``near``: target = FK of a random configuration within the limits, start = that
+  configuration moved by up to ±0.3 rad (±0.3 m for prismatic joints) per joint, kept within
+  the limits;
+- ``drilling``: the posture correction of a measured normal. A configuration at least 0.2 rad
+  (m) inside the limits gives the target; the start is the configuration (found by the DLS
+  baseline next to it) whose tool pose is that target tilted back by 0-5° about the tool tip in
+  a random direction — so a solution within the limits exists next to every start;
+- ``far``: target as in ``near``, start = an independent random configuration; the solver runs
+  with random restarts (``multi_start``), and so does the DLS baseline.
+
+Success = the independent FK of the returned configuration is within 1e-6 m / 1e-6 rad of the
+target and every joint is within its limits. Times are wall-clock per solve [ms].
+Baselines: a plain full-step damped-least-squares loop in Pinocchio (no limit handling), and
+pink (``pink.solve_ik`` with DAQP) when it is importable.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import InputError
+from ..ik import IKOptions, IKSolver, check_solution
+from ..robots import Robot
+
+__all__ = ["SCENARIOS", "IKCase", "bench_ik", "dls_baseline", "make_cases", "pink_baseline", "run_cases"]
+
+SCENARIOS = ("near", "drilling", "far")
+NEAR_SPREAD = 0.3  #: start offset per joint in ``near`` [rad | m]
+DRILL_TILT_MAX = np.deg2rad(5.0)  #: largest tilt correction in ``drilling`` [rad]
+DRILL_MARGIN = 0.2  #: distance of drilling starts from the limits [rad | m]
+TOLERANCE = 1e-6  #: success tolerance [m] and [rad]
+
+Solve = Callable[[pin.SE3, np.ndarray], tuple[np.ndarray, int]]
+
+
+@dataclass(frozen=True)
+class IKCase:
+    """One benchmark problem: target tool pose, start configuration (nq,)."""
+
+    T_base_tool_target: pin.SE3
+    q0: np.ndarray
+
+
+def _inside(robot: Robot, rng: np.random.Generator, margin: float) -> np.ndarray:
+    q = robot.random_configuration(rng)
+    m = np.minimum(margin, 0.25 * (robot.upper - robot.lower))
+    return np.minimum(np.maximum(q, robot.lower + m), robot.upper - m)
+
+
+def _drilling_case(robot: Robot, rng: np.random.Generator) -> IKCase:
+    """Start pose = target tilted back by 0-5 deg about the tip; a solution within the limits exists."""
+    relax = dls_baseline(robot, max_iterations=30)
+    while True:
+        q_solution = _inside(robot, rng, DRILL_MARGIN)
+        T_target = robot.fk_tool(q_solution)
+        phi, tilt = rng.uniform(0.0, 2.0 * np.pi), rng.uniform(0.0, DRILL_TILT_MAX)
+        T_start = T_target * pin.SE3(pin.exp3(np.array([np.cos(phi), np.sin(phi), 0.0]) * -tilt), np.zeros(3))
+        q0, _ = relax(T_start, q_solution)  # the configuration the arm had before the correction
+        if is_success(robot, q0, T_start) and np.max(np.abs(pin.difference(robot.model, q_solution, q0))) < 0.5:
+            return IKCase(T_target, q0)
+
+
+def make_cases(robot: Robot, scenario: str, n: int, rng: np.random.Generator) -> list[IKCase]:
+    """``n`` problems of one scenario (see the module docstring)."""
+    if scenario not in SCENARIOS:
+        raise InputError(f"unknown scenario {scenario!r}; choose from {', '.join(SCENARIOS)}", column="scenario", value=scenario)
+    cases = []
+    for _ in range(n):
+        if scenario == "drilling":
+            cases.append(_drilling_case(robot, rng))
+            continue
+        q_solution = robot.random_configuration(rng)
+        if scenario == "near":
+            q0 = pin.integrate(robot.model, q_solution, rng.uniform(-NEAR_SPREAD, NEAR_SPREAD, robot.nv))
+            q0 = np.minimum(np.maximum(q0, robot.lower), robot.upper)
+        else:
+            q0 = robot.random_configuration(rng)
+        cases.append(IKCase(robot.fk_tool(q_solution), q0))
+    return cases
+
+
+def is_success(robot: Robot, q: np.ndarray, T_target: pin.SE3, free_spin: bool = False) -> bool:
+    """Independent FK within :data:`TOLERANCE` and every joint within its limits."""
+    if q is None or not np.all(np.isfinite(q)):
+        return False
+    dp, dr, _ = check_solution(robot, q, T_target, free_spin)
+    return dp <= TOLERANCE and dr <= TOLERANCE and robot.within_limits(q)
+
+
+def run_cases(robot: Robot, cases: Sequence[IKCase], solve: Solve, free_spin: bool = False) -> dict[str, Any]:
+    """Time ``solve(T, q0) -> (q, iterations)`` on every case: success rate, median / p95 [ms], iterations."""
+    times, iterations, ok = np.empty(len(cases)), np.empty(len(cases)), 0
+    for i, case in enumerate(cases):
+        t0 = time.perf_counter()
+        try:
+            q, its = solve(case.T_base_tool_target, case.q0)
+        except Exception:  # noqa: BLE001 - a baseline that throws has failed this case
+            q, its = None, 0
+        times[i] = time.perf_counter() - t0
+        iterations[i] = its
+        ok += is_success(robot, q, case.T_base_tool_target, free_spin)
+    ms = times * 1e3
+    return {
+        "n": len(cases),
+        "success_rate": ok / max(len(cases), 1),
+        "median_ms": float(np.median(ms)),
+        "p95_ms": float(np.percentile(ms, 95)),
+        "max_ms": float(np.max(ms)),
+        "iterations": float(np.mean(iterations)),
+        "iterations_p95": float(np.percentile(iterations, 95)),
+    }
+
+
+def dls_baseline(robot: Robot, damping: float = 1e-6, max_iterations: int = 100, restarts: int = 0, seed: int = 0) -> Solve:
+    """A plain full-step damped-least-squares loop (no limits), optionally with random restarts.
+
+    .. math:: \\delta = -J^T (J J^T + \\lambda I)^{-1} r
+    """
+    model, data, fid = robot.model, robot.create_data(), robot.tool_frame_id
+    eye, rng = np.eye(6), np.random.default_rng(seed)
+
+    def one(T: pin.SE3, q: np.ndarray) -> tuple[np.ndarray, int]:
+        for it in range(max_iterations):
+            pin.forwardKinematics(model, data, q)
+            E = T.actInv(pin.updateFramePlacement(model, data, fid))
+            r = pin.log6(E).vector
+            if np.linalg.norm(r[:3]) < 0.5 * TOLERANCE and np.linalg.norm(r[3:]) < 0.5 * TOLERANCE:
+                return q, it
+            J = pin.Jlog6(E) @ pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL)
+            q = pin.integrate(model, q, -J.T @ np.linalg.solve(J @ J.T + damping * eye, r))
+        return q, max_iterations
+
+    def solve(T: pin.SE3, q0: np.ndarray) -> tuple[np.ndarray, int]:
+        q, total = one(T, q0)
+        for _ in range(restarts):
+            if is_success(robot, q, T):
+                break
+            q, its = one(T, robot.random_configuration(rng))
+            total += its
+        return q, total
+
+    return solve
+
+
+def pink_baseline(robot: Robot, solver: str = "daqp", max_iterations: int = 100, dt: float = 1.0) -> Solve | None:
+    """pink's differential IK (a FrameTask on ``tool``, configuration limits), or ``None`` if pink is absent."""
+    try:
+        import pink
+        from pink.tasks import FrameTask
+    except ImportError:
+        return None
+    model = robot.model
+
+    def solve(T: pin.SE3, q0: np.ndarray) -> tuple[np.ndarray, int]:
+        configuration = pink.Configuration(model, model.createData(), q0)
+        task = FrameTask("tool", position_cost=1.0, orientation_cost=1.0)
+        task.set_target(T)
+        for it in range(max_iterations):
+            error = task.compute_error(configuration)
+            if np.linalg.norm(error[:3]) < 0.5 * TOLERANCE and np.linalg.norm(error[3:]) < 0.5 * TOLERANCE:
+                return configuration.q, it
+            v = pink.solve_ik(configuration, [task], dt, solver=solver, damping=1e-12)
+            configuration.integrate_inplace(v, dt)
+        return configuration.q, max_iterations
+
+    return solve
+
+
+def _ours(robot: Robot, options: IKOptions) -> Solve:
+    solver = IKSolver(robot, options)
+
+    def solve(T: pin.SE3, q0: np.ndarray) -> tuple[np.ndarray, int]:
+        result = solver.solve(T, q0)
+        return result.q, result.iterations
+
+    return solve
+
+
+def bench_ik(
+    robot: Robot,
+    n: int = 1000,
+    *,
+    seed: int = 0,
+    options: IKOptions | None = None,
+    scenarios: Sequence[str] = SCENARIOS,
+    far_multi_start: int = 50,
+    baselines: bool = True,
+) -> dict[str, Any]:
+    """Run the scenarios; one dict per scenario (our figures + ``baselines``) and the settings used."""
+    if n < 1:
+        raise InputError("n must be >= 1", column="n", value=n)
+    options = options or IKOptions()
+    report: dict[str, Any] = {"cell": robot.name, "n": n, "seed": seed, "solver": options.solver, "fast_path": options.fast_path,
+                              "tolerance_m": TOLERANCE, "tolerance_rad": TOLERANCE}
+    rng = np.random.default_rng(seed)
+    for scenario in scenarios:
+        cases = make_cases(robot, scenario, n, rng)
+        far = scenario == "far"
+        opts = replace(options, multi_start=far_multi_start, seed=seed) if far else options
+        entry = run_cases(robot, cases, _ours(robot, opts))
+        entry["multi_start"] = opts.multi_start
+        if baselines:
+            entry["baselines"] = {"dls": run_cases(robot, cases, dls_baseline(robot, restarts=far_multi_start if far else 0, seed=seed))}
+            pink_solve = pink_baseline(robot)
+            if pink_solve is not None:
+                entry["baselines"]["pink"] = run_cases(robot, cases, pink_solve)
+        report[scenario] = entry
+    return report

@@ -1,0 +1,40 @@
+"""``drillnormal demo``: the main job on embedded defaults."""
+
+from __future__ import annotations
+
+import argparse
+
+from ._common import add_json_flag, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the main job on embedded defaults: calibrate, measure, correct, report")
+    p.add_argument("--out", default="drillnormal-demo", help="folder for the demo's files (default ./drillnormal-demo)")
+    p.add_argument("--seed", type=int, default=2026)
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..bench.demo import run_demo
+
+    res = run_demo(args.out, args.seed)
+    if args.json:
+        print_json({"folder": str(res.folder), "files": {k: str(v) for k, v in res.files.items()}, "summary": res.summary, "calibration": res.calibration, "true_error_deg": res.true_error_deg})
+        return 0
+    s, c, t = res.summary, res.calibration, res.true_error_deg
+    counts = ", ".join(f"{k} {v}" for k, v in s["counts"].items() if v)
+    print("drillnormal demo: UR10 cell, fuselage-like panel R = 800 mm, head with installation errors")
+    e = c["errors_deg"]
+    print(f"  head errors: angles {e['angles']} deg, out of plane {e['out_of_plane']} deg, disk {e['disk']} deg")
+    print(f"  calibration ({c['plan']}, {c['rows']} rows): full-model residual {c['residual_rms_mm']:.4f} mm (paper model {c['paper_residual_rms_mm']:.4f} mm)")
+    print(f"  program: {s['targets']} targets -> {counts}")
+    tb = t["theta_before"]
+    print(f"  theta before correction: mean {tb['mean']:.3f} deg, max {tb['max']:.3f} deg")
+    for key, label in (("calibrated_full", "calibrated head"), ("nominal_head", "nominal head   ")):
+        v = t[key]
+        print(f"  true hole perpendicularity after correction, {label}: mean {v['mean']:.4f} deg, max {v['max']:.4f} deg ({v['n']} holes)")
+    print(f"  files in {res.folder}/:")
+    for name, path in res.files.items():
+        print(f"    {name:>18}: {path}")
+    return 0

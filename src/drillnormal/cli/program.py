@@ -1,0 +1,215 @@
+"""``drillnormal correct`` (and its robot-program exports) and ``drillnormal study``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io.headfile import load_head
+from ..io.programfile import read_program, read_program_readings
+from ..io.tables import write_table
+from ..normal import CylinderShape, SphereShape
+from ..program.correct import CorrectionOptions, correct_program
+from ..program.export import krl_dat, rapid_module, write_text_atomic
+from ..program.records import correction_columns, correction_rows, summary
+from ..program.report import write_report
+from ..robots import load_cell
+from ._common import Progress, add_json_flag, add_quiet_flag, parse_vector, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("correct", help="correct a drill program from the readings taken at its targets")
+    p.add_argument("--cell", required=True, help="robot cell (see `drillnormal cells`) or a cell TOML file")
+    p.add_argument("--head", help="head file replacing the cell's (e.g. one `drillnormal calibrate` wrote)")
+    p.add_argument("--program", required=True, help="CSV id,x_mm,y_mm,z_mm,a_deg,b_deg,c_deg")
+    p.add_argument("--readings", required=True, help="CSV id,h1_mm,h2_mm,h3_mm,h4_mm taken at the nominal poses")
+    p.add_argument("--out", required=True, help="corrected program CSV (written atomically)")
+    p.add_argument("--report", help="folder for summary.json, report.txt and PNG plots")
+    p.add_argument("--krl", help="also write a KUKA KRL .dat (E6POS + E6AXIS)")
+    p.add_argument("--rapid", help="also write an ABB RAPID module (robtargets, quaternion w first)")
+    p.add_argument("--free-spin", action="store_true", help="let the IK choose the spin about the drill axis")
+    p.add_argument("--max-correction-deg", type=float, default=5.0, help="refuse larger corrections (default 5)")
+    p.add_argument("--move-to-surface", action="store_true", help="also move the tip along the axis onto the measured surface")
+    p.add_argument("--method", choices=("plane", "paper"), default="plane")
+    p.add_argument("--cylinder-radius-mm", type=float, help="curved panel: cylinder radius (>0 convex)")
+    p.add_argument("--cylinder-axis", default="1,0,0", help="cylinder axis direction in the BASE frame (default 1,0,0)")
+    p.add_argument("--sphere-radius-mm", type=float, help="curved panel: sphere radius (>0 convex)")
+    p.add_argument("--max-residual-mm", type=float, help="refuse targets whose plane-fit residual exceeds this")
+    add_json_flag(p)
+    add_quiet_flag(p)
+    p.set_defaults(func=run_correct)
+
+    s = sub.add_parser("study", help="reachability study: which arm, placed where, reaches the targets, with what margins")
+    arm = s.add_mutually_exclusive_group(required=True)
+    arm.add_argument("--cell", action="append", help="a cell name or file; repeat to compare cells side by side")
+    arm.add_argument("--urdf", help="any URDF (with --flange)")
+    s.add_argument("--flange", help="the flange frame of --urdf")
+    s.add_argument("--program", required=True, help="CSV id,x_mm,y_mm,z_mm,a_deg,b_deg,c_deg")
+    s.add_argument("--placement", action="append", help="robot base in the program frame: x_mm,y_mm,z_mm,yaw_deg (repeatable)")
+    s.add_argument("--workers", type=int, help="processes (default: all cores; 1 = no pool)")
+    s.add_argument("--scheduler", help="run on a Dask cluster at this address (needs drillnormal[dask])")
+    s.add_argument("--multi-start", type=int, default=20, help="random IK restarts before a target counts as unreachable")
+    s.add_argument("--plots", help="folder for study_map.png")
+    add_json_flag(s)
+    add_quiet_flag(s)
+    s.set_defaults(func=run_study_cmd)
+
+
+def _shape(args: argparse.Namespace, program) -> CylinderShape | SphereShape | None:
+    if args.cylinder_radius_mm is not None and args.sphere_radius_mm is not None:
+        raise InputError("give --cylinder-radius-mm or --sphere-radius-mm, not both", column="--sphere-radius-mm")
+    for flag, r in (("--cylinder-radius-mm", args.cylinder_radius_mm), ("--sphere-radius-mm", args.sphere_radius_mm)):
+        if r is not None and (not np.isfinite(r) or abs(r) < 1.0):
+            raise InputError(f"radius must be finite and at least 1 mm in size, got {r}", column=flag, value=r)
+    if args.sphere_radius_mm is not None:
+        return SphereShape(args.sphere_radius_mm * 1e-3)
+    if args.cylinder_radius_mm is None:
+        return None
+    axis_base = parse_vector(args.cylinder_axis, 3, "--cylinder-axis")
+    if np.linalg.norm(axis_base) == 0:
+        raise InputError("the cylinder axis must not be zero", column="--cylinder-axis", value=args.cylinder_axis)
+    # the panel axis seen from each nominal tool frame
+    R = np.array([program.pose(i).rotation for i in range(len(program))])
+    return CylinderShape(args.cylinder_radius_mm * 1e-3, np.einsum("nji,j->ni", R, axis_base / np.linalg.norm(axis_base)))
+
+
+def run_correct(args: argparse.Namespace) -> int:
+    # read and check every input before computing or writing anything
+    robot = load_cell(args.cell)
+    head = load_head(args.head) if args.head else robot.head
+    if head is None:
+        raise InputError(f"cell {args.cell!r} has no sensor head; give --head", column="--head")
+    program = read_program(args.program)
+    h, reading_extra, reading_extra_cols = read_program_readings(args.readings, program)
+    if not 0.0 < args.max_correction_deg <= 90.0:
+        raise InputError("must lie in (0, 90] deg", column="--max-correction-deg", value=args.max_correction_deg)
+    for path in (args.out, args.krl, args.rapid):
+        if path and not Path(path).resolve().parent.is_dir():
+            raise InputError("folder does not exist", path=path)
+    options = CorrectionOptions(
+        max_correction=float(np.deg2rad(args.max_correction_deg)),
+        free_spin=args.free_spin,
+        move_to_surface=args.move_to_surface,
+        method=args.method,
+        shape=_shape(args, program),
+        max_residual=args.max_residual_mm * 1e-3 if args.max_residual_mm is not None else None,
+    )
+    run = correct_program(robot, head, program, h, options, progress=Progress("correct", args.quiet or args.json))
+    rows = correction_rows(run, robot, program, reading_extra)
+    write_table(args.out, correction_columns(robot, program, reading_extra_cols), rows)
+    info = summary(run, rows)
+    written = [args.out]
+    if args.krl:
+        write_text_atomic(args.krl, krl_dat(run, robot))
+        written.append(args.krl)
+    if args.rapid:
+        write_text_atomic(args.rapid, rapid_module(run, robot))
+        written.append(args.rapid)
+    if args.report:
+        written += [str(p) for p in write_report(args.report, info, rows)]
+    info["files"] = written
+    if args.json:
+        print_json({"rows": rows, "summary": info})
+        return 0
+    c = info["counts"]
+    print(f"corrected {c['ok']} of {info['targets']} targets -> {args.out}")
+    for status, n in c.items():
+        if n and status != "ok":
+            print(f"  {status}: {n}")
+    b = info["theta_before_deg"]
+    if b["n"]:
+        print(f"  theta before: mean {b['mean']:.4f} deg, max {b['max']:.4f} deg")
+    for path in written[1:]:
+        print(f"  wrote {path}")
+    return 0
+
+
+def _study_records(results, robot_units: dict[str, str]) -> list[dict[str, object]]:
+    out = []
+    for res in results:
+        x, y, z, yaw = res.placement
+        rows = []
+        for i, tid in enumerate(res.ids):
+            unit = robot_units.get(res.margin_joint[i], "deg")
+            scale = 1e3 if unit == "mm" else float(np.rad2deg(1.0))
+            rows.append(
+                {
+                    "id": tid,
+                    "reachable": bool(res.reachable[i]),
+                    "reason": res.reason[i],
+                    "margin": float(res.margin[i]),
+                    "margin_joint": res.margin_joint[i],
+                    f"margin_{unit}": float(res.margin_abs[i] * scale),
+                    "manipulability": float(res.manipulability[i]),
+                    "condition": float(res.condition[i]),
+                }
+            )
+        reach = res.reachable.astype(bool)
+        out.append(
+            {
+                "arm": res.arm,
+                "placement": {"x_mm": x * 1e3, "y_mm": y * 1e3, "z_mm": z * 1e3, "yaw_deg": float(np.rad2deg(yaw))},
+                "targets": len(res.ids),
+                "reachable": int(reach.sum()),
+                "reach_rate": res.reach_rate,
+                "min_margin": float(np.min(res.margin[reach])) if reach.any() else None,
+                "median_manipulability": float(np.median(res.manipulability[reach])) if reach.any() else None,
+                "rows": rows,
+            }
+        )
+    return out
+
+
+def run_study_cmd(args: argparse.Namespace) -> int:
+    from ..program.study import ArmSpec, run_study
+    from ..robots import load_robot
+
+    if args.urdf:
+        if not args.flange:
+            raise InputError("--urdf needs --flange FRAME", column="--flange")
+        if not Path(args.urdf).is_file():
+            raise InputError("file not found", path=args.urdf)
+        specs = [ArmSpec(urdf=str(Path(args.urdf).resolve()), flange=args.flange)]
+        robots = [load_robot(args.urdf, args.flange)]  # checks the frame (FrameNotFound lists them)
+    else:
+        specs = [ArmSpec(cell=c) for c in args.cell]
+        robots = [load_cell(c) for c in args.cell]  # unknown cells fail here, before any work
+    program = read_program(args.program)
+    placements = []
+    for text in args.placement or ["0,0,0,0"]:
+        x, y, z, yaw = parse_vector(text, 4, "--placement")
+        placements.append((x * 1e-3, y * 1e-3, z * 1e-3, float(np.deg2rad(yaw))))
+    if args.workers is not None and args.workers < 1:
+        raise InputError("must be >= 1", column="--workers", value=args.workers)
+    results = run_study(
+        specs,
+        program,
+        placements,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        multi_start=args.multi_start,
+        progress=Progress("study", args.quiet or args.json),
+    )
+    units = {n: ("mm" if k == "prismatic" else "deg") for r in robots for n, k in zip(r.joint_names, r.joint_kinds)}
+    records = _study_records(results, units)
+    files = []
+    if args.plots:
+        from ..program.study_plots import plot_study
+
+        files = [str(p) for p in plot_study(results, program, args.plots)]
+    if args.json:
+        print_json({"studies": records, "files": files})
+        return 0
+    for rec in records:
+        pl = rec["placement"]
+        margin = f"{rec['min_margin']:.3f}" if rec["min_margin"] is not None else "-"
+        print(
+            f"{rec['arm']:>14} at ({pl['x_mm']:.0f}, {pl['y_mm']:.0f}, {pl['z_mm']:.0f}) mm yaw {pl['yaw_deg']:.0f} deg: "
+            f"{rec['reachable']}/{rec['targets']} reachable, smallest joint-limit margin {margin} of half range"
+        )
+    for f in files:
+        print(f"  wrote {f}")
+    return 0

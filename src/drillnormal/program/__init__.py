@@ -1,0 +1,1 @@
+"""Drill programs: correct them from measured normals, study their reachability, export them."""

@@ -1,0 +1,222 @@
+"""Correct a drill program: per target, normal from its readings -> posture -> IK.
+
+For every target ``i`` with nominal pose :math:`T_i` (from CAD) and readings ``h_i`` taken there:
+
+1. the normal ``n_i`` in tool coordinates (:func:`drillnormal.normal.estimate_normal`, one
+   vectorized call for the whole program);
+2. the corrected pose: the minimal rotation about the tool tip bringing :math:`z_{tool}` onto
+   :math:`-n_i` (:func:`drillnormal.posture.target_pose`), refused if larger than a limit;
+3. joint values by the QP IK, warm-started from the previous target's solution (the nominal
+   pose first, then the corrected one from there), checked by an independent FK.
+
+A target that fails keeps its result with a status and a reason; the others are unaffected.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..head import SensorHead
+from ..ik import IKOptions, IKResult, IKSolver
+from ..io.programfile import DrillProgram
+from ..normal import CylinderShape, NormalEstimate, SphereShape, estimate_normal
+from ..posture import target_pose
+from ..robots import Robot
+
+__all__ = ["STATUSES", "CorrectionOptions", "CorrectionRun", "TargetCorrection", "correct_program"]
+
+#: every status a target can end with
+STATUSES = ("ok", "no_normal", "refused", "unreachable", "joint_limit", "singular", "iteration_cap")
+
+
+@dataclass(frozen=True)
+class CorrectionOptions:
+    """How to correct (SI units).
+
+    Attributes:
+        max_correction: largest tilt correction accepted [rad] (default 5 deg, the range in
+            which the paper validated its method); larger ones are refused.
+        free_spin: let the IK choose the spin about the drill axis (else it is kept).
+        move_to_surface: also move the tip along the axis onto the measured surface.
+        method: normal method, ``"plane"`` or ``"paper"``.
+        shape: known-radius panel model (curved panels), or ``None``.
+        max_residual: fail targets whose plane-fit residual exceeds this [m].
+        ik: IK options (``free_spin`` is set from the field above).
+        q_start: first warm start (nq,); default the cell's home.
+    """
+
+    max_correction: float = float(np.deg2rad(5.0))
+    free_spin: bool = False
+    move_to_surface: bool = False
+    method: str = "plane"
+    shape: CylinderShape | SphereShape | None = None
+    max_residual: float | None = None
+    ik: IKOptions = field(default_factory=IKOptions)
+    q_start: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class TargetCorrection:
+    """The outcome for one target.
+
+    Attributes:
+        id: the target's id.
+        status: one of :data:`STATUSES`.
+        reason: why it is not ``ok`` ("" when ok).
+        normal_status: the normal's status (``ok``, ``three_beam: ...``, ``failed: ...``).
+        normal_tool: measured outward normal in nominal tool coordinates (NaN if none).
+        theta_before: measured declination before correction [rad] (NaN if none).
+        theta1, theta2: its two components [rad].
+        T_base_tool_nominal: the program's pose.
+        T_base_tool: corrected pose (FK of ``q``), ``None`` unless ok.
+        q_nominal: IK solution of the nominal pose, ``None`` if it failed.
+        q: joint configuration of the corrected pose, ``None`` unless ok.
+        theta_after: angle between the corrected tool axis (FK) and the measured normal [rad].
+        position_error, orientation_error: FK of ``q`` against the corrected target [m, rad].
+        iterations: IK iterations (both solves).
+    """
+
+    id: str
+    status: str
+    reason: str
+    normal_status: str
+    normal_tool: np.ndarray
+    theta_before: float
+    theta1: float
+    theta2: float
+    T_base_tool_nominal: pin.SE3
+    T_base_tool: pin.SE3 | None
+    q_nominal: np.ndarray | None
+    q: np.ndarray | None
+    theta_after: float
+    position_error: float
+    orientation_error: float
+    iterations: int
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+@dataclass(frozen=True)
+class CorrectionRun:
+    """A corrected program."""
+
+    targets: tuple[TargetCorrection, ...]
+    robot_name: str
+    head_name: str
+    options: CorrectionOptions
+
+    def counts(self) -> dict[str, int]:
+        """Targets per status (every status listed, zeros included)."""
+        out = {s: 0 for s in STATUSES}
+        for t in self.targets:
+            out[t.status] += 1
+        return out
+
+
+def _axis_angle(T: pin.SE3, normal_base: np.ndarray) -> float:
+    """Angle [rad] between the tool z axis of ``T`` and ``-normal_base``."""
+    z = T.rotation[:, 2]
+    c = pin.skew(z) @ normal_base
+    return float(np.arctan2(np.sqrt(c @ c), -float(z @ normal_base)))
+
+
+def _failure(res: IKResult) -> str:
+    reason = res.reason or "iteration_cap"
+    detail = f"IK: {reason}"
+    if res.active_limits:
+        detail += f" (at limits: {', '.join(res.active_limits)})"
+    return detail
+
+
+def correct_program(
+    robot: Robot,
+    head: SensorHead,
+    program: DrillProgram,
+    h: np.ndarray,
+    options: CorrectionOptions | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> CorrectionRun:
+    """Correct every target of ``program`` from its readings ``h`` ``(N, 4)`` [m]."""
+    options = options or CorrectionOptions()
+    ik_options = options.ik if options.ik.free_spin == options.free_spin else _with_free_spin(options.ik, options.free_spin)
+    solver = IKSolver(robot, ik_options)
+    nominal_solver = IKSolver(robot, _with_free_spin(ik_options, False))
+    est: NormalEstimate = estimate_normal(head, h, method=options.method, shape=options.shape, max_residual=options.max_residual)
+    q_prev = np.array(options.q_start if options.q_start is not None else robot.q_home, dtype=float)
+    results = []
+    n = len(program)
+    for i in range(n):
+        results.append(_correct_one(robot, solver, nominal_solver, program, est, i, q_prev, options))
+        last = results[-1]
+        if last.q is not None:
+            q_prev = last.q
+        elif last.q_nominal is not None:
+            q_prev = last.q_nominal
+        if progress is not None:
+            progress(i + 1, n)
+    return CorrectionRun(tuple(results), robot.name, head.name, options)
+
+
+def _with_free_spin(ik: IKOptions, free_spin: bool) -> IKOptions:
+    from dataclasses import replace
+
+    return replace(ik, free_spin=free_spin)
+
+
+def _correct_one(
+    robot: Robot,
+    solver: IKSolver,
+    nominal_solver: IKSolver,
+    program: DrillProgram,
+    est: NormalEstimate,
+    i: int,
+    q_prev: np.ndarray,
+    options: CorrectionOptions,
+) -> TargetCorrection:
+    T_nom = program.pose(i)
+    nominal = nominal_solver.solve(T_nom, q_prev)
+    q_nominal = nominal.q if nominal.converged else None
+    iterations = nominal.iterations
+    common = {
+        "id": program.ids[i],
+        "normal_status": est.status[i],
+        "normal_tool": est.normal_tool[i].copy(),
+        "theta_before": float(est.theta[i]),
+        "theta1": float(est.theta1[i]),
+        "theta2": float(est.theta2[i]),
+        "T_base_tool_nominal": T_nom,
+        "q_nominal": q_nominal,
+    }
+    nan = float("nan")
+
+    def failed(status: str, reason: str) -> TargetCorrection:
+        return TargetCorrection(status=status, reason=reason, T_base_tool=None, q=None, theta_after=nan, position_error=nan, orientation_error=nan, iterations=iterations, **common)
+
+    if not est.ok[i]:
+        return failed("no_normal", est.status[i])
+    if est.theta[i] > options.max_correction:
+        return failed("refused", f"correction {np.rad2deg(est.theta[i]):.3f} deg exceeds the limit {np.rad2deg(options.max_correction):.3f} deg")
+    distance = float(est.distance[i]) if options.move_to_surface else None
+    target = target_pose(T_nom, est.normal_tool[i], distance=distance, free_spin=options.free_spin)
+    res = solver.solve(target.T_base_tool, q_nominal if q_nominal is not None else q_prev)
+    iterations += res.iterations
+    if not res.converged:
+        return failed(res.reason or "iteration_cap", _failure(res))
+    normal_base = T_nom.rotation @ est.normal_tool[i]
+    return TargetCorrection(
+        status="ok",
+        reason="",
+        T_base_tool=res.T_base_tool,
+        q=res.q,
+        theta_after=_axis_angle(res.T_base_tool, normal_base),
+        position_error=res.position_error,
+        orientation_error=res.orientation_error,
+        iterations=iterations,
+        **common,
+    )

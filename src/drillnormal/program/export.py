@@ -1,0 +1,140 @@
+"""Robot program export of corrected targets: KUKA KRL (``.dat``) and ABB RAPID (``.mod``).
+
+Only targets with status ``ok`` are exported; the others are listed in a comment with their
+reason, so nothing is lost silently.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..robots import Robot
+from ..spatial import quaternion_wxyz, xyzabc_from_pose
+from .correct import CorrectionRun
+
+__all__ = ["krl_dat", "rapid_module", "write_text_atomic"]
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
+    """Write a text file through a temporary file renamed over the target."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent if str(path.parent) else ".")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _names(ids: Sequence[str], prefix: str, limit: int) -> list[str]:
+    """Unique controller identifiers: letters, digits and _, starting with ``prefix``."""
+    out, seen = [], set()
+    for i in ids:
+        base = (prefix + re.sub(r"[^A-Za-z0-9_]", "_", i))[:limit]
+        name, k = base, 1
+        while name.upper() in seen:
+            k += 1
+            name = f"{base[: limit - len(str(k)) - 1]}_{k}"
+        seen.add(name.upper())
+        out.append(name)
+    return out
+
+
+def _f(v: float) -> str:
+    return f"{v:.4f}"
+
+
+def _joints(robot: Robot, q: np.ndarray) -> tuple[list[float], list[float]]:
+    """(rotary axes [deg], prismatic external axes [mm]) in model order."""
+    values = robot.joint_values(q)
+    rot = [float(np.rad2deg(v)) for v, k in zip(values, robot.joint_kinds) if k != "prismatic"]
+    ext = [float(v * 1e3) for v, k in zip(values, robot.joint_kinds) if k == "prismatic"]
+    return rot, ext
+
+
+def _skipped(run: CorrectionRun, comment: str) -> list[str]:
+    return [f"{comment} not exported: {t.id} ({t.status}: {t.reason})" for t in run.targets if not t.ok]
+
+
+def krl_dat(run: CorrectionRun, robot: Robot, module: str = "drill_corrected") -> str:
+    """A KRL data list with one E6POS and one E6AXIS per corrected target."""
+    ok = [t for t in run.targets if t.ok]
+    names = _names([t.id for t in ok], "P", 23)
+    lines = [
+        "&ACCESS RVP",
+        "&REL 1",
+        f"DEFDAT {module[:24]} PUBLIC",
+        f"; drillnormal: corrected drill targets of cell {run.robot_name}, head {run.head_name}",
+        "; E6POS: X,Y,Z [mm] tool tip in the base frame; A,B,C [deg], KUKA order R = Rz(A)*Ry(B)*Rx(C).",
+        "; S and T are not given: the E6AXIS of the same name (A1..A6 [deg], E1.. [mm]) is the configuration",
+        "; the IK chose; its joint angles are the URDF's, check their signs against the controller's axes.",
+    ]
+    lines += _skipped(run, ";")
+    for t, name in zip(ok, names):
+        assert t.T_base_tool is not None and t.q is not None
+        xyz, abc = xyzabc_from_pose(t.T_base_tool)
+        x, y, z = xyz * 1e3
+        a, b, c = np.rad2deg(abc)
+        rot, ext = _joints(robot, t.q)
+        e = (ext + [0.0] * 6)[:6]
+        lines.append(f"; {t.id}: theta before {np.rad2deg(t.theta_before):.4f} deg")
+        lines.append(
+            f"DECL E6POS X{name}={{X {_f(x)},Y {_f(y)},Z {_f(z)},A {_f(a)},B {_f(b)},C {_f(c)},"
+            + ",".join(f"E{k + 1} {_f(v)}" for k, v in enumerate(e))
+            + "}"
+        )
+        axes = (rot + [0.0] * 6)[:6]
+        lines.append(
+            f"DECL E6AXIS XJ{name[1:]}={{"
+            + ",".join(f"A{k + 1} {_f(v)}" for k, v in enumerate(axes))
+            + ","
+            + ",".join(f"E{k + 1} {_f(v)}" for k, v in enumerate(e))
+            + "}"
+        )
+    lines.append("ENDDAT")
+    return "\n".join(lines) + "\n"
+
+
+def _cf(angle_deg: float) -> int:
+    """ABB configuration quadrant of a joint angle."""
+    return int(np.floor(angle_deg / 90.0))
+
+
+def rapid_module(run: CorrectionRun, robot: Robot, module: str = "DrillCorrected") -> str:
+    """A RAPID module with one robtarget and one jointtarget per corrected target."""
+    ok = [t for t in run.targets if t.ok]
+    names = _names([t.id for t in ok], "p", 31)
+    lines = [
+        f"MODULE {module}",
+        f"  ! drillnormal: corrected drill targets of cell {run.robot_name}, head {run.head_name}",
+        "  ! robtarget: trans [mm] tool tip in the base frame; rot quaternion [q1,q2,q3,q4] = [w,x,y,z] (w first);",
+        "  ! robconf [cf1,cf4,cf6,cfx] = quadrants of axes 1, 4, 6 of the IK solution (cfx 0); extax [mm] for a track.",
+        "  ! jointtarget j<name>: the IK configuration [deg], URDF joint signs (check against the controller).",
+    ]
+    lines += _skipped(run, "  !")
+    for t, name in zip(ok, names):
+        assert t.T_base_tool is not None and t.q is not None
+        x, y, z = t.T_base_tool.translation * 1e3
+        w, qx, qy, qz = quaternion_wxyz(t.T_base_tool.rotation)
+        rot, ext = _joints(robot, t.q)
+        cf = [_cf(rot[0]), _cf(rot[3]) if len(rot) > 3 else 0, _cf(rot[5]) if len(rot) > 5 else 0, 0]
+        eax = ",".join(_f(v) for v in ext) if ext else ""
+        eax = ",".join(([eax] if eax else []) + ["9E9"] * (6 - len(ext)))
+        lines.append(f"  ! {t.id}: theta before {np.rad2deg(t.theta_before):.4f} deg")
+        lines.append(
+            f"  CONST robtarget {name}:=[[{_f(x)},{_f(y)},{_f(z)}],[{w:.8f},{qx:.8f},{qy:.8f},{qz:.8f}],"
+            f"[{cf[0]},{cf[1]},{cf[2]},{cf[3]}],[{eax}]];"
+        )
+        axes = (rot + [0.0] * 6)[:6]
+        lines.append(f"  CONST jointtarget j{name[1:]}:=[[{','.join(_f(v) for v in axes)}],[{eax}]];")
+    lines.append("ENDMODULE")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,122 @@
+"""Rows of a corrected program in edge units (mm, deg), for CSV, JSON and the report."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..io.programfile import POSE_COLUMNS, DrillProgram
+from ..robots import Robot
+from ..spatial import xyzabc_from_pose
+from .correct import CorrectionRun
+
+__all__ = ["correction_columns", "correction_rows", "joint_values_edge", "summary"]
+
+NOMINAL_COLUMNS = tuple(f"nominal_{c}" for c in POSE_COLUMNS)
+
+
+def joint_values_edge(robot: Robot, q: np.ndarray | None) -> dict[str, float | None]:
+    """``<joint>_deg`` / ``<joint>_mm`` values of a configuration (``None`` if no ``q``)."""
+    if q is None:
+        return {c: None for c in robot.joint_columns}
+    values = robot.joint_values(q)
+    return {c: float(v * 1e3 if c.endswith("_mm") else np.rad2deg(v)) for c, v in zip(robot.joint_columns, values)}
+
+
+def _pose_edge(T, prefix: str = "") -> dict[str, float | None]:
+    if T is None:
+        return {f"{prefix}{c}": None for c in POSE_COLUMNS}
+    xyz, abc = xyzabc_from_pose(T)
+    vals = [*(xyz * 1e3), *np.rad2deg(abc)]
+    return {f"{prefix}{c}": float(v) for c, v in zip(POSE_COLUMNS, vals)}
+
+
+def _deg(x: float) -> float | None:
+    return float(np.rad2deg(x)) if np.isfinite(x) else None
+
+
+def correction_columns(robot: Robot, program: DrillProgram, reading_extras: Sequence[str] = ()) -> list[str]:
+    """Output columns: corrected pose, theta, status, reason, joints, nominal pose, carried columns."""
+    return [
+        "id",
+        *POSE_COLUMNS,
+        "theta_deg",
+        "theta1_deg",
+        "theta2_deg",
+        "theta_after_deg",
+        "status",
+        "reason",
+        "normal_status",
+        *robot.joint_columns,
+        "max_joint_step_deg",
+        *NOMINAL_COLUMNS,
+        *program.extra_columns,
+        *reading_extras,
+    ]
+
+
+def correction_rows(
+    run: CorrectionRun, robot: Robot, program: DrillProgram, reading_extra: Sequence[dict[str, str]] = ()
+) -> list[dict[str, object]]:
+    """One dict per target, in program order (mm, deg; ``None`` = empty cell)."""
+    rows = []
+    extras = list(reading_extra) or [{} for _ in run.targets]
+    for t, prog_extra, read_extra in zip(run.targets, program.extra, extras):
+        row: dict[str, object] = {"id": t.id}
+        row.update(_pose_edge(t.T_base_tool))
+        row.update(
+            {
+                "theta_deg": _deg(t.theta_before),
+                "theta1_deg": _deg(t.theta1),
+                "theta2_deg": _deg(t.theta2),
+                "theta_after_deg": _deg(t.theta_after),
+                "status": t.status,
+                "reason": t.reason,
+                "normal_status": t.normal_status,
+            }
+        )
+        row.update(joint_values_edge(robot, t.q))
+        row["max_joint_step_deg"] = _max_step_deg(robot, t.q_nominal, t.q)
+        row.update(_pose_edge(t.T_base_tool_nominal, "nominal_"))
+        row.update(prog_extra)
+        row.update(read_extra)
+        rows.append(row)
+    return rows
+
+
+def _max_step_deg(robot: Robot, q_from: np.ndarray | None, q_to: np.ndarray | None) -> float | None:
+    """Largest rotary joint change nominal -> corrected [deg]."""
+    if q_from is None or q_to is None:
+        return None
+    import pinocchio as pin
+
+    dq = pin.difference(robot.model, q_from, q_to)
+    rotary = [robot.model.idx_vs[j] for j, k in zip(range(1, robot.model.njoints), robot.joint_kinds) if k != "prismatic"]
+    return float(np.rad2deg(np.max(np.abs(dq[rotary])))) if rotary else 0.0
+
+
+def summary(run: CorrectionRun, rows: Sequence[dict[str, object]]) -> dict[str, object]:
+    """Counts by status and the figures a process engineer looks at first (deg)."""
+    before = np.array([r["theta_deg"] for r in rows if r["theta_deg"] is not None], dtype=float)
+    after = np.array([r["theta_after_deg"] for r in rows if r["theta_after_deg"] is not None], dtype=float)
+    steps = [(r["max_joint_step_deg"], r["id"]) for r in rows if r["max_joint_step_deg"] is not None]
+    largest = max(steps, key=lambda s: s[0]) if steps else (None, None)
+    return {
+        "cell": run.robot_name,
+        "head": run.head_name,
+        "targets": len(rows),
+        "counts": run.counts(),
+        "theta_before_deg": _stats(before),
+        "theta_after_deg": _stats(after),
+        "largest_joint_step_deg": largest[0],
+        "largest_joint_step_id": largest[1],
+        "max_correction_deg": float(np.rad2deg(run.options.max_correction)),
+        "free_spin": run.options.free_spin,
+    }
+
+
+def _stats(x: np.ndarray) -> dict[str, float | None]:
+    if x.size == 0:
+        return {"n": 0, "mean": None, "max": None}
+    return {"n": int(x.size), "mean": float(np.mean(x)), "max": float(np.max(x))}

@@ -1,0 +1,118 @@
+"""The correction report: counts by status, theta before and after, largest joint step, plots.
+
+Written into a folder: ``summary.json``, ``report.txt`` and PNG plots of theta over the panel
+layout (targets laid out on their best-fit plane).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .export import write_text_atomic
+
+__all__ = ["panel_layout", "report_text", "write_report"]
+
+_STATUS_COLOURS = {
+    "ok": "#2ca02c",
+    "no_normal": "#ff7f0e",
+    "refused": "#d62728",
+    "unreachable": "#7f7f7f",
+    "joint_limit": "#9467bd",
+    "singular": "#8c564b",
+    "iteration_cap": "#e377c2",
+}
+
+
+def panel_layout(xyz_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """2D coordinates [mm] of target positions on their best-fit plane (principal axes)."""
+    xyz = np.asarray(xyz_mm, dtype=float)
+    centred = xyz - xyz.mean(axis=0)
+    if len(xyz) < 2:
+        return centred[:, 0], centred[:, 1]
+    _, _, Vt = np.linalg.svd(centred, full_matrices=False)
+    uv = centred @ Vt[:2].T
+    return uv[:, 0], uv[:, 1]
+
+
+def report_text(summary: dict, rows: Sequence[dict]) -> str:
+    """A plain-text report a process engineer reads first."""
+    c = summary["counts"]
+    lines = [
+        f"drillnormal correction report: cell {summary['cell']}, head {summary['head']}",
+        f"targets: {summary['targets']}   " + "   ".join(f"{k}: {v}" for k, v in c.items() if v),
+        f"correction limit: {summary['max_correction_deg']:.2f} deg, spin {'free' if summary['free_spin'] else 'kept'}",
+    ]
+    b, a = summary["theta_before_deg"], summary["theta_after_deg"]
+    if b["n"]:
+        lines.append(f"theta before: mean {b['mean']:.4f} deg, max {b['max']:.4f} deg over {b['n']} measured targets")
+    if a["n"]:
+        lines.append(f"theta after (corrected axis vs measured normal, by FK): mean {a['mean']:.2e} deg, max {a['max']:.2e} deg")
+    if summary.get("largest_joint_step_deg") is not None:
+        lines.append(f"largest joint step nominal -> corrected: {summary['largest_joint_step_deg']:.4f} deg at {summary['largest_joint_step_id']}")
+    failed = [r for r in rows if r["status"] != "ok"]
+    if failed:
+        lines.append("")
+        lines.append("targets not corrected:")
+        lines += [f"  {r['id']}: {r['status']}: {r['reason']}" for r in failed]
+    three = [r for r in rows if str(r.get("normal_status", "")).startswith("three_beam")]
+    if three:
+        lines.append("")
+        lines.append("targets corrected from three beams:")
+        lines += [f"  {r['id']}: {r['normal_status']}" for r in three]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(folder: str | Path, summary: dict, rows: Sequence[dict]) -> list[Path]:
+    """Write ``summary.json``, ``report.txt`` and the PNG plots; returns the files written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    files = [folder / "summary.json", folder / "report.txt"]
+    write_text_atomic(files[0], json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    write_text_atomic(files[1], report_text(summary, rows))
+
+    xyz = np.array([[r["nominal_x_mm"], r["nominal_y_mm"], r["nominal_z_mm"]] for r in rows], dtype=float)
+    u, v = panel_layout(xyz)
+    before = np.array([np.nan if r["theta_deg"] is None else r["theta_deg"] for r in rows], dtype=float)
+    after = np.array([np.nan if r["theta_after_deg"] is None else r["theta_after_deg"] for r in rows], dtype=float)
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
+    for ax, values, title in ((axes[0], before, "theta before correction [deg]"), (axes[1], after, "theta after correction [deg] (FK)")):
+        ok = np.isfinite(values)
+        ax.scatter(u[~ok], v[~ok], marker="x", c="#7f7f7f", label="no value")
+        sc = ax.scatter(u[ok], v[ok], c=values[ok], cmap="viridis", s=60)
+        fig.colorbar(sc, ax=ax)
+        ax.set_title(title)
+        ax.set_xlabel("panel u [mm]")
+        ax.set_ylabel("panel v [mm]")
+        ax.set_aspect("equal", adjustable="datalim")
+    files.append(folder / "theta_before_after.png")
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6.5, 5), constrained_layout=True)
+    statuses = [r["status"] for r in rows]
+    for status, colour in _STATUS_COLOURS.items():
+        sel = np.array([s == status for s in statuses])
+        if sel.any():
+            ax.scatter(u[sel], v[sel], c=colour, s=60, label=f"{status} ({int(sel.sum())})")
+    for r, x, y in zip(rows, u, v):
+        if r["status"] != "ok":
+            ax.annotate(str(r["id"]), (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ax.legend(fontsize=8)
+    ax.set_title("status over the panel")
+    ax.set_xlabel("panel u [mm]")
+    ax.set_ylabel("panel v [mm]")
+    ax.set_aspect("equal", adjustable="datalim")
+    files.append(folder / "status_map.png")
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    return files

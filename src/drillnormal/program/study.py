@@ -1,0 +1,200 @@
+"""IK studies: which arm, placed where, reaches a program's targets, with what margins.
+
+For every (cell, base placement, target): reachable or not (IK from the cell's home with random
+restarts), the smallest joint-limit margin and the joint it belongs to, the manipulability and
+the condition number of the tool Jacobian. Work is split into chunks and run in parallel:
+processes on this machine by default (``concurrent.futures``), or a Dask cluster when given a
+scheduler address (``dask.distributed``, optional).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import pinocchio as pin
+
+from ..ik import IKOptions, IKSolver
+from ..io.programfile import DrillProgram
+from ..robots import Robot, load_cell, load_robot
+from ..spatial import pose_from_xyzabc
+
+__all__ = ["ArmSpec", "StudyResult", "run_study"]
+
+
+@dataclass(frozen=True)
+class ArmSpec:
+    """A cell by name (or cell file), or a URDF with its flange frame (picklable)."""
+
+    cell: str | None = None
+    urdf: str | None = None
+    flange: str | None = None
+
+    @property
+    def label(self) -> str:
+        return self.cell if self.cell else f"{os.path.basename(self.urdf or '')}:{self.flange}"
+
+
+@lru_cache(maxsize=8)
+def _robot(spec: ArmSpec) -> Robot:
+    if spec.cell:
+        return load_cell(spec.cell)
+    from ..io.headfile import load_head
+    from ..io.resources import nominal_head_path
+
+    return load_robot(spec.urdf, spec.flange, load_head(nominal_head_path()))
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """One (arm, placement) over the program's targets (SI)."""
+
+    arm: str
+    placement: tuple[float, float, float, float]  # x, y, z [m], yaw [rad] of the robot base in the program frame
+    ids: tuple[str, ...]
+    reachable: np.ndarray
+    reason: tuple[str, ...]
+    margin: np.ndarray  # smallest joint-limit margin as a fraction of the joint's half range (0 at a limit, 1 mid-range)
+    margin_joint: tuple[str, ...]  # the joint it belongs to
+    margin_abs: np.ndarray  # that joint's distance to its nearest limit [rad | m]
+    manipulability: np.ndarray
+    condition: np.ndarray
+
+    @property
+    def reach_rate(self) -> float:
+        return float(np.mean(self.reachable)) if len(self.reachable) else 0.0
+
+
+def _placement_transform(placement: Sequence[float]) -> pin.SE3:
+    x, y, z, yaw = placement
+    return pose_from_xyzabc(np.array([x, y, z]), np.array([yaw, 0.0, 0.0]))
+
+
+def _chunk(spec: ArmSpec, placement: tuple[float, float, float, float], xyz: np.ndarray, abc: np.ndarray, multi_start: int, seed: int) -> list[tuple]:
+    """Study a chunk of targets (runs in a worker process)."""
+    robot = _robot(spec)
+    solver = IKSolver(robot, IKOptions(multi_start=multi_start, seed=seed, free_spin=True))
+    T_robot_program = _placement_transform(placement).inverse()
+    out = []
+    q_prev = robot.q_home.copy()
+    bounded = robot.bounded
+    names = [n for n, k in zip(robot.joint_names, robot.joint_kinds) if k != "continuous"]
+    for p, a in zip(xyz, abc):
+        target = T_robot_program * pose_from_xyzabc(p, a)
+        res = solver.solve(target, q_prev)
+        if not res.converged:
+            out.append((False, res.reason or "iteration_cap", np.nan, "", np.nan, np.nan, np.nan))
+            continue
+        q_prev = res.q
+        dist = np.minimum(res.q[bounded] - robot.lower[bounded], robot.upper[bounded] - res.q[bounded])
+        half = 0.5 * (robot.upper[bounded] - robot.lower[bounded])
+        if dist.size:
+            k = int(np.argmin(dist / half))
+            out.append((True, "", float(dist[k] / half[k]), names[k], float(dist[k]), res.manipulability, res.condition))
+        else:
+            out.append((True, "", 1.0, "", np.inf, res.manipulability, res.condition))
+    return out
+
+
+def _tasks(specs, placements, program, chunk_size, multi_start, seed):
+    for spec in specs:
+        for placement in placements:
+            for start in range(0, len(program), chunk_size):
+                sl = slice(start, start + chunk_size)
+                yield (spec, tuple(placement), program.xyz[sl], program.abc[sl], multi_start, seed + start)
+
+
+def run_study(
+    specs: Sequence[ArmSpec],
+    program: DrillProgram,
+    placements: Sequence[Sequence[float]] = ((0.0, 0.0, 0.0, 0.0),),
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    chunk_size: int = 64,
+    multi_start: int = 20,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[StudyResult]:
+    """Study every arm at every placement over the program.
+
+    Args:
+        specs: the arms.
+        program: the targets (program frame).
+        placements: robot base poses in the program frame, ``(x, y, z [m], yaw [rad])``.
+        workers: processes (default: the CPU count; 1 = in this process).
+        scheduler: a Dask scheduler address (``tcp://host:port``) or a ``dask.distributed.Client``;
+            when given, the chunks run there instead.
+        chunk_size: targets per task.
+        multi_start: random restarts per unreachable-looking target.
+    """
+    tasks = list(_tasks(specs, placements, program, chunk_size, multi_start, seed))
+    results: list[list[tuple]]
+    if scheduler is not None:
+        results = _run_dask(tasks, scheduler, progress)
+    elif (workers or os.cpu_count() or 1) <= 1:
+        results = []
+        for i, t in enumerate(tasks):
+            results.append(_chunk(*t))
+            if progress:
+                progress(i + 1, len(tasks))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(_chunk, *t) for t in tasks]
+            results = []
+            for i, f in enumerate(futures):
+                results.append(f.result())
+                if progress:
+                    progress(i + 1, len(tasks))
+    return _assemble(specs, placements, program, results)
+
+
+def _run_dask(tasks: list[tuple], scheduler, progress) -> list[list[tuple]]:
+    try:
+        from dask.distributed import Client
+    except ImportError as exc:  # optional extra
+        from ..errors import DrillNormalError
+
+        raise DrillNormalError("a Dask scheduler needs dask.distributed: pip install 'drillnormal[dask]'") from exc
+    own = not hasattr(scheduler, "submit")
+    client = Client(scheduler) if own else scheduler
+    try:
+        futures = [client.submit(_chunk, *t, pure=False) for t in tasks]
+        out = []
+        for i, f in enumerate(futures):
+            out.append(f.result())
+            if progress:
+                progress(i + 1, len(tasks))
+        return out
+    finally:
+        if own:
+            client.close()
+
+
+def _assemble(specs, placements, program, results) -> list[StudyResult]:
+    out = []
+    it = iter(results)
+    for spec in specs:
+        for placement in placements:
+            rows: list[tuple] = []
+            while len(rows) < len(program):
+                rows.extend(next(it))
+            out.append(
+                StudyResult(
+                    arm=spec.label,
+                    placement=tuple(float(v) for v in placement),  # type: ignore[arg-type]
+                    ids=program.ids,
+                    reachable=np.array([r[0] for r in rows]),
+                    reason=tuple(r[1] for r in rows),
+                    margin=np.array([r[2] for r in rows], dtype=float),
+                    margin_joint=tuple(r[3] for r in rows),
+                    margin_abs=np.array([r[4] for r in rows], dtype=float),
+                    manipulability=np.array([r[5] for r in rows], dtype=float),
+                    condition=np.array([r[6] for r in rows], dtype=float),
+                )
+            )
+    return out

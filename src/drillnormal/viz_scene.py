@@ -1,0 +1,211 @@
+"""The inspection scene: arm, sensor head, beams and spots, panel, measured normal, tool axes,
+drill targets, and the animation of the correction. The viewer is passed in.
+
+Node layout under the viewer (paths relative to it; base-frame coordinates, metres):
+
+- ``arm/visuals/<geometry>``: the arm (:class:`~drillnormal.viz_arm.ArmView`).
+- ``head``: the sensor head at the displayed tool pose (node pose = ``T_base_tool``), children
+  in tool coordinates: ``spindle``, ``bit``, ``P1``..``P4`` (sensor bodies), ``tool_frame``.
+- ``measurement``: the measurement at its tool pose (node pose = ``T_base_tool``), in tool
+  coordinates: ``beams/P<i>`` (``line`` from the zero point to the spot, and ``tube``) and
+  ``spots/P<i>``. It stays where the readings were taken while the arm animates.
+- ``panel``: the surface patch; ``normal``: the measured outward normal, an arrow from the
+  point where the tool axis meets the measured surface.
+- ``tool_axis/before`` and ``tool_axis/after``: the drilling direction (+z tool) from the tip
+  before and after the correction.
+- ``targets/<id>``: drill targets (``marker``, ``before``, ``after``).
+
+Beam status: ``ok`` (a reading in range), ``out_of_range`` (the beam meets the surface, or
+reads, outside the sensor's range; drawn to that point) and ``missing`` (no reading and no
+hit; drawn to the end of the range).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+
+from .errors import InputError
+from .head import SensorHead
+from .surfaces import Surface
+from .viz_geometry import Palette, hex_color, panel_mesh, placement_along, set_arrow, set_segment, set_sphere, set_triad
+
+__all__ = [
+    "BEAM_STATUSES",
+    "BeamView",
+    "DrillTarget",
+    "beam_views",
+    "draw_head",
+    "draw_measurement",
+    "draw_normal",
+    "draw_panel",
+    "draw_targets",
+    "draw_tool_axis",
+    "node_name",
+    "target_color",
+]
+
+BEAM_STATUSES = ("ok", "out_of_range", "missing")
+BEAM_RADIUS = 0.0010  #: drawn radius of a beam [m]
+SPOT_RADIUS = 0.0025  #: drawn radius of a spot [m]
+
+
+@dataclass(frozen=True)
+class BeamView:
+    """One beam as drawn, tool coordinates [m].
+
+    Attributes:
+        index: 1..4.
+        status: ``"ok"``, ``"out_of_range"`` or ``"missing"``.
+        start_tool: the zero point ``o_i``.
+        end_tool: the spot ``o_i + h_i d_i`` (ok), the out-of-range point, or the end of the range.
+        reading: ``h_i`` [m] as read (NaN when there is no reading).
+    """
+
+    index: int
+    status: str
+    start_tool: np.ndarray
+    end_tool: np.ndarray
+    reading: float
+
+
+def beam_views(head: SensorHead, h: np.ndarray | None = None, surface_tool: Surface | None = None) -> tuple[BeamView, ...]:
+    """The four beams with their status, from readings ``h`` (4,) [m] and/or the surface (tool frame).
+
+    With readings, a finite in-range value is ``ok`` and a finite out-of-range one
+    ``out_of_range``; a NaN reading is ``out_of_range`` if the surface (when given) is hit outside
+    the range, else ``missing``. Without readings, the forward model on the surface decides.
+    """
+    if h is None and surface_tool is None:
+        raise InputError("beams need readings or a surface", column="h")
+    t = np.full(4, np.nan) if surface_tool is None else np.asarray(head.distances(surface_tool), dtype=float).reshape(4)
+    if h is None:
+        h = head.readings(surface_tool)  # the forward model: NaN outside the range
+    h = np.asarray(h, dtype=float).reshape(-1)
+    if h.shape != (4,):
+        raise InputError(f"need 4 readings, got {h.size}", column="h", value=h.tolist())
+    lo, hi = head.sensor.range_min, head.sensor.range_max
+    out = []
+    for i in range(4):
+        o, d = head.origins[i], head.directions[i]
+        if np.isfinite(h[i]):
+            status = "ok" if lo <= h[i] <= hi else "out_of_range"
+            reading, length = float(h[i]), h[i]
+        elif np.isfinite(t[i]):
+            status, reading, length = "out_of_range", float("nan"), t[i]
+        else:
+            status, reading, length = "missing", float("nan"), hi
+        out.append(BeamView(i + 1, status, o.copy(), o + float(length) * d, reading))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class DrillTarget:
+    """A drill target of a program, as drawn.
+
+    Attributes:
+        id: the program's id.
+        T_base_nominal: the programmed tool pose.
+        status: ``"ok"`` or a failure / warning status.
+        T_base_corrected: the corrected pose, if any.
+        q: the corrected joint values (nq,), if any.
+        reason: why it failed (free text).
+    """
+
+    id: str
+    T_base_nominal: pin.SE3
+    status: str = "ok"
+    T_base_corrected: pin.SE3 | None = None
+    q: np.ndarray | None = None
+    reason: str = ""
+
+
+def target_color(status: str, palette: Palette) -> tuple[float, float, float]:
+    """``ok`` -> ok colour; ``three_beam``/``warning``... -> warning; anything else -> failed."""
+    s = status.lower()
+    if s == "ok":
+        return palette.target_ok
+    if s.startswith(("three_beam", "warn", "ok")):
+        return palette.target_warning
+    return palette.target_failed
+
+
+def node_name(text: str) -> str:
+    """A meshcat path element from free text (no ``/``, not empty)."""
+    name = "".join(c if c.isalnum() or c in "-_.:" else "_" for c in str(text))
+    return name or "_"
+
+
+def draw_head(node: meshcat.Visualizer, head: SensorHead, T_base_tool: pin.SE3, palette: Palette) -> None:
+    """The head at ``T_base_tool``: spindle from the flange, drill bit to the tip, sensor bodies."""
+    node.set_transform(T_base_tool.homogeneous)
+    o, d = head.origins, head.directions
+    p_flange = head.T_flange_tool.inverse().translation
+    radial = float(np.min(np.linalg.norm(o[:, :2], axis=1)))
+    bottom = float(np.min(o[:, 2])) - 0.010  # the spindle ends above the zero points
+    z = np.array([0.0, 0.0, 1.0])
+    top = float(p_flange[2])
+    if top < bottom:
+        L = bottom - top
+        node["spindle"].set_object(mg.Cylinder(L, max(0.35 * radial, 0.004)), mg.MeshPhongMaterial(color=hex_color(palette.spindle)))
+        node["spindle"].set_transform(placement_along(np.array([0.0, 0.0, top]), z, L / 2))
+    bit = -bottom if bottom < 0.0 else 0.0
+    if bit > 0.0:
+        node["bit"].set_object(mg.Cylinder(bit, 0.003), mg.MeshPhongMaterial(color=hex_color(palette.spindle)))
+        node["bit"].set_transform(placement_along(np.array([0.0, 0.0, bottom]), z, bit / 2))
+    for i in range(4):  # a sensor body behind each zero point, along its beam
+        node[f"P{i + 1}"].set_object(mg.Box([0.016, 0.030, 0.016]), mg.MeshPhongMaterial(color=hex_color(palette.head)))
+        node[f"P{i + 1}"].set_transform(placement_along(o[i], d[i], -0.017))
+    set_triad(node["tool_frame"], np.eye(4), 0.03)
+
+
+def draw_measurement(node: meshcat.Visualizer, beams: Sequence[BeamView], T_base_tool: pin.SE3, palette: Palette) -> None:
+    """Beams from their zero points to their spots (coloured by status) and the spots, tool coordinates."""
+    node.set_transform(T_base_tool.homogeneous)
+    for b in beams:
+        rgb = palette.beam(b.status)
+        set_segment(node[f"beams/P{b.index}"], b.start_tool, b.end_tool, rgb, BEAM_RADIUS)
+        if b.status != "missing":
+            set_sphere(node[f"spots/P{b.index}"], b.end_tool, SPOT_RADIUS, rgb)
+
+
+def draw_panel(node: meshcat.Visualizer, surface_base: Surface, center: np.ndarray, normal: np.ndarray, half_size: float, palette: Palette, opacity: float = 0.6) -> None:
+    """A translucent patch of the surface (base frame) around ``center``, ``2 half_size`` wide [m]."""
+    vertices, faces = panel_mesh(surface_base, center, normal, half_size)
+    if len(faces) == 0:
+        raise InputError("the panel patch is empty: the surface does not pass near its centre", column="surface")
+    material = mg.MeshPhongMaterial(color=hex_color(palette.panel), opacity=opacity, transparent=opacity < 1.0)
+    node.set_object(mg.TriangularMeshGeometry(vertices, faces), material)
+
+
+def draw_normal(node: meshcat.Visualizer, point_base: np.ndarray, normal_base: np.ndarray, palette: Palette, length: float = 0.06) -> None:
+    """The measured outward normal: an arrow of ``length`` [m] from the surface point."""
+    set_arrow(node, point_base, normal_base, length, palette.normal, 0.0012)
+
+
+def draw_tool_axis(node: meshcat.Visualizer, T_base_tool: pin.SE3, rgb: tuple[float, float, float], length: float = 0.06) -> None:
+    """The drilling direction: an arrow along +z tool from the tip, ``length`` [m]."""
+    set_arrow(node, T_base_tool.translation, T_base_tool.rotation[:, 2], length, rgb, 0.0008)
+
+
+def draw_targets(node: meshcat.Visualizer, targets: Sequence[DrillTarget], palette: Palette, axis_length: float = 0.03) -> tuple[str, ...]:
+    """Each target: a ``marker`` sphere at the nominal tip coloured by status, the nominal
+    drilling direction (``before``) and the corrected one (``after``). Returns the node names."""
+    names: list[str] = []
+    for target in targets:
+        name = node_name(target.id)
+        while name in names:
+            name += "_"
+        names.append(name)
+        t = node[name]
+        set_sphere(t["marker"], target.T_base_nominal.translation, 0.004, target_color(target.status, palette))
+        set_arrow(t["before"], target.T_base_nominal.translation, target.T_base_nominal.rotation[:, 2], axis_length, palette.tool_before, 0.0006)
+        if target.T_base_corrected is not None:
+            T = target.T_base_corrected
+            set_arrow(t["after"], T.translation, T.rotation[:, 2], axis_length, palette.tool_after, 0.0006)
+    return tuple(names)
