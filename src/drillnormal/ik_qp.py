@@ -43,7 +43,7 @@ __all__ = ["DEFAULT_SOLVER", "QP_SOLVERS", "DifferentialIK", "IKOptions", "QPTer
 QP_SOLVERS = ("daqp", "proxqp", "osqp")  #: backends measured (all through qpsolvers)
 DEFAULT_SOLVER = "daqp"  #: fastest of them that meets 1e-6 m / 1e-6 rad (see ``drillnormal bench ik``)
 _SOLVER_SETTINGS = {
-    "osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 20000, "verbose": False},
+    "osqp": {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": False, "max_iter": 20000},
     "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0},
     "daqp": {},
 }

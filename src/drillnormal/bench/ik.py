@@ -200,14 +200,22 @@ def bench_ik(
     if n < 1:
         raise InputError("n must be >= 1", column="n", value=n)
     options = options or IKOptions()
-    report: dict[str, Any] = {"cell": robot.name, "n": n, "seed": seed, "solver": options.solver, "fast_path": options.fast_path,
-                              "tolerance_m": TOLERANCE, "tolerance_rad": TOLERANCE}
+    report: dict[str, Any] = {
+        "cell": robot.name,
+        "n": n,
+        "seed": seed,
+        "solver": options.solver,
+        "fast_path": options.fast_path,
+        "free_spin": options.free_spin,
+        "tolerance_m": TOLERANCE,
+        "tolerance_rad": TOLERANCE,
+    }
     rng = np.random.default_rng(seed)
     for scenario in scenarios:
         cases = make_cases(robot, scenario, n, rng)
         far = scenario == "far"
         opts = replace(options, multi_start=far_multi_start, seed=seed) if far else options
-        entry = run_cases(robot, cases, _ours(robot, opts))
+        entry = run_cases(robot, cases, _ours(robot, opts), opts.free_spin)
         entry["multi_start"] = opts.multi_start
         if baselines:
             entry["baselines"] = {"dls": run_cases(robot, cases, dls_baseline(robot, restarts=far_multi_start if far else 0, seed=seed))}

@@ -208,7 +208,8 @@ def run_align(args: argparse.Namespace) -> int:
     )
     steps = []
     for k, st in enumerate(result.steps):
-        rec = {"round": k, "theta_deg": np.rad2deg(st.theta), "theta_true_deg": np.rad2deg(st.theta_true),
+        rec = {"round": k, "theta_deg": np.rad2deg(st.theta), "theta_sigma_deg": np.rad2deg(st.theta_sigma),
+               "theta_true_deg": np.rad2deg(st.theta_true),
                "h_mm": st.h * 1e3, "reading_status": list(st.reading_status), "normal_status": st.normal_status}
         rec.update(_pose_record(st.T_base_tool))
         steps.append(rec)

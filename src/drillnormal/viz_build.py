@@ -1,0 +1,216 @@
+"""One call that draws the whole inspection scene of a cell into a meshcat viewer.
+
+:func:`build_scene` puts the arm at ``q``, the head on its flange, the beams and spots of the
+readings taken there (given, or computed by the forward model on a known surface), the panel
+patch, the measured normal, the tool axis before and after the correction (the tilt about the
+tip of :func:`~drillnormal.posture.target_pose`), the program's drill targets, and an
+animation of the arm from ``q`` to the corrected joints (solved with
+:func:`~drillnormal.ik.solve_ik` unless given). It returns a :class:`SceneInfo` that says what
+was drawn where.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import meshcat
+import numpy as np
+import pinocchio as pin
+
+from .errors import InputError
+from .head import SensorHead
+from .ik import IKOptions, solve_ik
+from .normal import CylinderShape, NormalEstimate, SphereShape, estimate_normal
+from .posture import target_pose
+from .robots import Robot
+from .sensors.scene import axis_point_normal, surface_in_tool
+from .surfaces import Surface
+from .viz_arm import ArmView, correction_animation
+from .viz_geometry import Camera, Palette
+from .viz_scene import BeamView, DrillTarget, beam_views, draw_head, draw_measurement, draw_normal, draw_panel, draw_targets, draw_tool_axis
+
+__all__ = ["CAMERA_VIEWS", "SceneInfo", "build_scene", "cell_camera", "tool_camera"]
+
+CAMERA_VIEWS = ("tool", "cell")
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    """What :func:`build_scene` drew (base frame, SI units).
+
+    Attributes:
+        q: the displayed configuration (nq,).
+        T_base_tool: the tool pose at ``q`` (where the readings were taken).
+        beams: the four beams as drawn (empty without readings or surface).
+        estimate: the normal measured from the readings (``None`` without readings).
+        surface_point_base: where the tool axis meets the measured surface [m] (or ``None``).
+        normal_base: the measured outward normal in the base frame (or ``None``).
+        T_base_corrected: the corrected tool pose (tip fixed, square to the surface), or ``None``.
+        q_corrected: joints of the corrected pose (animation end), or ``None``.
+        camera: the camera set (``None`` if left alone).
+        nodes: every node drawn, relative to the viewer.
+        notes: what could not be drawn and why.
+    """
+
+    q: np.ndarray
+    T_base_tool: pin.SE3
+    beams: tuple[BeamView, ...]
+    estimate: NormalEstimate | None
+    surface_point_base: np.ndarray | None
+    normal_base: np.ndarray | None
+    T_base_corrected: pin.SE3 | None
+    q_corrected: np.ndarray | None
+    camera: Camera | None
+    nodes: tuple[str, ...]
+    notes: tuple[str, ...]
+
+
+def tool_camera(T_base_tool: pin.SE3, distance: float = 0.45, azimuth: float = np.deg2rad(-55.0), elevation: float = np.deg2rad(30.0), fov: float = np.deg2rad(40.0)) -> Camera:
+    """A close-up of the head: looks at a point 40 mm behind the tip, from ``azimuth`` about the
+    tool z axis (0 = from +x tool) and ``elevation`` toward the tool's back (-z) [rad]."""
+    R = T_base_tool.rotation
+    d = R @ np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), -np.sin(elevation)])
+    if abs(d @ _Z) > 0.97:  # z is the camera's up: never look straight down
+        d = d + 0.3 * R[:, 0]
+    return Camera.looking_at(T_base_tool.act(np.array([0.0, 0.0, -0.04])), d, distance, fov)
+
+
+def cell_camera(robot: Robot, T_base_tool: pin.SE3, fov: float = np.deg2rad(40.0)) -> Camera:
+    """The whole arm: looks at the middle of base and tip, from its side and above."""
+    base = robot.base_placement.translation
+    tip = T_base_tool.translation
+    reach = tip - base
+    horizontal = np.array([reach[0], reach[1], 0.0])
+    h = horizontal / np.linalg.norm(horizontal) if np.linalg.norm(horizontal) > 1e-6 else np.array([1.0, 0.0, 0.0])
+    side = np.cross(_Z, h)
+    extent = float(np.linalg.norm(reach)) + 0.8
+    distance = 1.1 * extent / (2.0 * np.tan(fov / 2))
+    return Camera.looking_at(base + 0.5 * reach, -side + 0.35 * h + 0.55 * _Z, distance, fov)
+
+
+def _head_of(robot: Robot, head: SensorHead | None) -> SensorHead:
+    if head is None:
+        if robot.head is None:
+            raise InputError("the robot carries no sensor head; pass one", column="head")
+        return robot.head
+    if not head.T_flange_tool.isApprox(robot.T_flange_tool, 1e-9):
+        raise InputError("the head's T_flange_tool differs from the robot's tool frame; load the robot with this head", column="head")
+    return head
+
+
+def build_scene(
+    viewer: meshcat.Visualizer,
+    robot: Robot,
+    q: np.ndarray,
+    *,
+    head: SensorHead | None = None,
+    surface_base: Surface | None = None,
+    readings: np.ndarray | None = None,
+    shape: CylinderShape | SphereShape | None = None,
+    q_corrected: np.ndarray | None = None,
+    correct: bool = True,
+    targets: Sequence[DrillTarget] = (),
+    palette: Palette | None = None,
+    camera: str | Camera | None = "tool",
+    animate: bool = True,
+    play: bool = False,
+    meshes: str = "triangles",
+    panel_half_size: float = 0.12,
+    ik_options: IKOptions | None = None,
+) -> SceneInfo:
+    """Draw the inspection scene into ``viewer`` (a live or offline ``meshcat.Visualizer``).
+
+    Args:
+        viewer: where to draw; everything goes under this node.
+        robot: the arm; ``q`` its configuration (nq,) where the readings are taken.
+        head: the sensor head (default: the robot's).
+        surface_base: the panel in the base frame [m]; drawn, and gives the readings when
+            ``readings`` is ``None``.
+        readings: measured ``h1..h4`` (4,) [m], NaN = no reading.
+        shape: curved-panel model for the normal (see :func:`~drillnormal.normal.estimate_normal`).
+        q_corrected: joints after the correction; solved by IK from ``q`` when ``None`` and
+            ``correct`` is true.
+        targets: drill targets of a program, drawn coloured by status.
+        palette: colours (default :class:`Palette`).
+        camera: ``"tool"`` (close-up), ``"cell"`` (whole arm), a :class:`Camera`, or ``None``.
+        animate: add the animation ``q`` -> ``q_corrected`` when both are known.
+        play: start the animation when the scene is shown.
+        meshes: ``"triangles"`` or ``"files"`` (see :mod:`drillnormal.viz_arm`).
+        panel_half_size: half the side of the panel patch [m].
+        ik_options: options of the IK of the corrected pose.
+    """
+    palette = palette or Palette()
+    head = _head_of(robot, head)
+    q = np.array(q, dtype=float).reshape(-1)
+    if q.shape != (robot.nq,) or not np.all(np.isfinite(q)):
+        raise InputError(f"q needs {robot.nq} finite coordinates, got {q.size}", column="q", value=q.tolist())
+    T = robot.fk_tool(q)
+    nodes: list[str] = []
+    notes: list[str] = []
+    arm = ArmView(viewer, robot, color=palette.arm, meshes=meshes)
+    arm.display(q)
+    nodes += arm.nodes
+    draw_head(viewer["head"], head, T, palette)
+    nodes.append("head")
+
+    surface_tool = None if surface_base is None else surface_in_tool(surface_base, T)
+    if surface_base is not None:
+        p_tool, n_tool = axis_point_normal(surface_tool)
+        if np.all(np.isfinite(n_tool)):
+            draw_panel(viewer["panel"], surface_base, T.act(p_tool), T.rotation @ n_tool, panel_half_size, palette)
+            nodes.append("panel")
+        else:
+            notes.append("panel not drawn: the tool axis does not meet the surface")
+
+    beams: tuple[BeamView, ...] = ()
+    estimate = point = normal = T_after = None
+    if readings is not None or surface_tool is not None:
+        beams = beam_views(head, readings, surface_tool)
+        draw_measurement(viewer["measurement"], beams, T, palette)
+        nodes.append("measurement")
+        h = np.array([b.reading for b in beams])
+        estimate = estimate_normal(head, h, shape=shape)
+        if estimate.ok[0]:
+            n_tool = estimate.normal_tool[0]
+            point = T.act(np.array([0.0, 0.0, float(estimate.distance[0])]))
+            normal = T.rotation @ n_tool
+            draw_normal(viewer["normal"], point, normal, palette)
+            T_after = target_pose(T, n_tool).T_base_tool
+            nodes += ["normal", "tool_axis/after"]
+            draw_tool_axis(viewer["tool_axis/after"], T_after, palette.tool_after)
+        else:
+            notes.append(f"no normal: {estimate.status[0]}")
+    draw_tool_axis(viewer["tool_axis/before"], T, palette.tool_before)
+    nodes.append("tool_axis/before")
+
+    if targets:
+        nodes += [f"targets/{n}" for n in draw_targets(viewer["targets"], targets, palette)]
+
+    if q_corrected is None and correct and T_after is not None:
+        result = solve_ik(robot, T_after, q, ik_options)
+        if result.converged:
+            q_corrected = np.array(result.q)
+        else:
+            notes.append(f"corrected pose not reached: IK {result.reason}")
+    if q_corrected is not None:
+        q_corrected = np.array(q_corrected, dtype=float).reshape(-1)
+        if animate:
+            anim = correction_animation(arm, q, q_corrected, followers={"head": lambda qq: robot.fk_tool(qq).homogeneous})
+            viewer.set_animation(anim, play=play, repetitions=1)
+
+    cam = _camera(camera, robot, T)
+    if cam is not None:
+        cam.apply(viewer)
+    return SceneInfo(q, T, beams, estimate, point, normal, T_after, q_corrected, cam, tuple(nodes), tuple(notes))
+
+
+def _camera(camera: str | Camera | None, robot: Robot, T: pin.SE3) -> Camera | None:
+    if camera is None or isinstance(camera, Camera):
+        return camera
+    if camera == "tool":
+        return tool_camera(T)
+    if camera == "cell":
+        return cell_camera(robot, T)
+    raise InputError(f"unknown camera view {camera!r}; use one of {', '.join(CAMERA_VIEWS)}", column="camera", value=camera)

@@ -1,0 +1,205 @@
+"""Static pages and pictures of a scene: self-contained HTML, PNG by headless Chromium.
+
+:func:`write_scene_html` builds the scene in an offline viewer (no server) and writes the
+page meshcat's static export gives, with a colour legend. :func:`render_png` opens a page in
+headless Chromium (Debian package ``chromium``; software WebGL through SwiftShader) and saves a
+screenshot.
+"""
+
+from __future__ import annotations
+
+import html
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import meshcat
+import numpy as np
+
+from .errors import DrillNormalError, InputError
+from .head import SensorHead
+from .robots import Robot
+from .surfaces import Surface
+from .viz_build import SceneInfo, build_scene
+from .viz_geometry import Palette
+from .viz_scene import DrillTarget
+from .viz_viewer import offline_viewer
+
+__all__ = [
+    "BrowserError",
+    "CHROMIUM_FLAGS",
+    "find_chromium",
+    "legend_html",
+    "render_png",
+    "scene_page",
+    "write_scene_html",
+]
+
+#: flags for a headless, sandbox-free, offline run with software WebGL
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--hide-scrollbars",
+)
+_BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
+
+
+class BrowserError(DrillNormalError):
+    """Headless Chromium is missing or failed to render a page.
+
+    Attributes:
+        command: the command line run (empty when no browser was found).
+    """
+
+    def __init__(self, message: str, command: Sequence[str] = ()) -> None:
+        self.command = list(command)
+        super().__init__(message)
+
+
+def legend_html(palette: Palette, title: str = "", notes: Sequence[str] = ()) -> str:
+    """A small fixed legend (bottom left) naming the scene's colours."""
+
+    def swatch(rgb: tuple[float, float, float], label: str) -> str:
+        r, g, b = (int(round(255 * c)) for c in rgb)
+        return f'<div><span style="display:inline-block;width:12px;height:12px;margin-right:6px;background:rgb({r},{g},{b})"></span>{html.escape(label)}</div>'
+
+    rows = [
+        swatch(palette.beam_ok, "beam / spot: ok"),
+        swatch(palette.beam_out_of_range, "beam: out of range"),
+        swatch(palette.beam_missing, "beam: missing"),
+        swatch(palette.normal, "measured normal"),
+        swatch(palette.tool_before, "tool axis before"),
+        swatch(palette.tool_after, "tool axis after"),
+        swatch(palette.target_ok, "target ok"),
+        swatch(palette.target_failed, "target failed"),
+    ]
+    head = f"<div style='font-weight:bold'>{html.escape(title)}</div>" if title else ""
+    extra = "".join(f"<div>{html.escape(n)}</div>" for n in notes)
+    return (
+        '<div id="drillnormal-legend" style="position:fixed;left:8px;bottom:8px;padding:6px 8px;'
+        "background:rgba(255,255,255,0.85);font:12px sans-serif;color:#111;border-radius:4px\">"
+        f"{head}{''.join(rows)}{extra}</div>"
+    )
+
+
+def scene_page(viewer: meshcat.Visualizer, legend: str = "") -> str:
+    """The viewer's static page (``viewer.static_html()``), with ``legend`` HTML added."""
+    page = viewer.static_html()
+    if legend:
+        at = page.rfind("</body>")
+        page = page[:at] + legend + page[at:] if at >= 0 else page + legend
+    return page
+
+
+def write_scene_html(
+    path: str | os.PathLike[str],
+    robot: Robot,
+    q: np.ndarray,
+    head: SensorHead | None = None,
+    surface_in_base: Surface | None = None,
+    *,
+    targets: Sequence[DrillTarget] = (),
+    readings: np.ndarray | None = None,
+    palette: Palette | None = None,
+    legend: bool = True,
+    title: str | None = None,
+    **options: Any,
+) -> SceneInfo:
+    """Build the scene (:func:`~drillnormal.viz_build.build_scene`) offline and write its page.
+
+    Args:
+        path: the HTML file to write (self-contained; opens in any browser, offline).
+        robot, q, head, surface_in_base, targets, readings: as for ``build_scene``
+            (``surface_in_base`` is its ``surface_base``).
+        palette: colours.
+        legend: add the colour legend.
+        title: legend title (default: the robot's name).
+        **options: more ``build_scene`` keywords (``camera``, ``q_corrected``, ``animate``,
+            ``play``, ``meshes``, ``shape``, ``panel_half_size``, ``ik_options``, ``correct``).
+    """
+    palette = palette or Palette()
+    viewer = offline_viewer()
+    info = build_scene(viewer, robot, q, head=head, surface_base=surface_in_base, readings=readings, targets=targets, palette=palette, **options)
+    text = legend_html(palette, robot.name if title is None else title, info.notes) if legend else ""
+    Path(path).write_text(scene_page(viewer, text), encoding="utf-8")
+    return info
+
+
+def find_chromium() -> str:
+    """The headless browser to use: ``$DRILLNORMAL_CHROMIUM``, else the first of chromium,
+    chromium-browser, google-chrome on the PATH. Raises :class:`BrowserError` if none."""
+    env = os.environ.get("DRILLNORMAL_CHROMIUM")
+    if env:
+        found = shutil.which(env)
+        if found is None:
+            raise BrowserError(f"DRILLNORMAL_CHROMIUM={env!r} is not an executable")
+        return found
+    for name in _BROWSERS:
+        found = shutil.which(name)
+        if found:
+            return found
+    raise BrowserError("no headless Chromium found (Debian: apt-get install chromium)")
+
+
+def render_png(
+    html_path: str | os.PathLike[str],
+    png_path: str | os.PathLike[str],
+    size: tuple[int, int] = (1024, 768),
+    *,
+    browser: str | None = None,
+    budget_ms: int = 5000,
+    timeout: float = 120.0,
+) -> Path:
+    """Screenshot of a page by headless Chromium: ``size`` = (width, height) [px].
+
+    ``budget_ms`` is Chromium's virtual-time budget: the page's scripts, its ``data:`` fetches
+    and WebGL frames run until the budget is spent (or nothing is pending), then the shot is
+    taken. Each run uses a fresh profile directory, removed afterwards.
+    """
+    width, height = (int(v) for v in size)
+    if width < 16 or height < 16:
+        raise InputError("PNG size must be at least 16x16 pixels", column="size", value=size)
+    page = Path(html_path).resolve()
+    if not page.is_file():
+        raise InputError("page not found", path=str(page))
+    out = Path(png_path).resolve()
+    exe = browser or find_chromium()
+    with tempfile.TemporaryDirectory(prefix="drillnormal-chromium-") as profile:
+        cmd = [
+            exe,
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={profile}",
+            f"--window-size={width},{height}",
+            f"--virtual-time-budget={int(budget_ms)}",
+            f"--screenshot={out}",
+            page.as_uri(),
+        ]
+        if out.exists():
+            out.unlink()
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+        try:
+            _, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            raise BrowserError(f"Chromium did not finish within {timeout:g} s", cmd) from None
+        finally:
+            if proc.poll() is None:  # pragma: no cover - e.g. KeyboardInterrupt
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+    if proc.returncode != 0 or not out.is_file() or out.stat().st_size == 0:
+        tail = err.decode("utf-8", "replace").strip().splitlines()[-3:]
+        raise BrowserError(f"Chromium failed (exit {proc.returncode}): {' | '.join(tail)}", cmd)
+    return out
