@@ -6,13 +6,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from conftest import perturbed_head
 from drillnormal.calibration import CalibrationData, _Model, block_plane, calibrate
 from drillnormal.errors import NotIdentifiable
 from drillnormal.head import PaperParameters, SensorHead, nominal_paper_head
 from drillnormal.normal import estimate_normal
 from drillnormal.surfaces import Plane
-
-from conftest import perturbed_head
 
 
 def blocks(head: SensorHead, *, tilts=(0, 5, 10, 15, 20), azimuths=(0, 90), heights=(0.0,), repeats=1, sigma=0.0, rng=None) -> CalibrationData:

@@ -225,3 +225,26 @@ def test_bad_arguments(nominal):
         estimate_normal(nominal, np.zeros(4), method="magic")
     with pytest.raises(InputError):
         estimate_normal(nominal, np.zeros(4), method="paper", shape=SphereShape(1.0))
+
+
+@pytest.mark.parametrize("offset", [-3e-3, 2e-3])
+def test_normal_after_tilt_is_the_normal_the_tilted_axis_meets(nominal, offset):
+    """Fixed point: the axis through the tip along -n meets the skin where the normal is n."""
+    from drillnormal.normal import normal_after_tilt
+
+    radius = 0.5
+    cyl, n_tip, ax = cylinder_through_tip(radius, 6.0, 30.0, 80.0)
+    cyl = Cylinder(cyl.axis_point + np.array([0.0, 0.0, offset]), cyl.axis, radius)  # the tip is off the skin
+    h = nominal.readings(cyl)
+    shape = CylinderShape(radius, tuple(ax))
+    est = estimate_normal(nominal, h, shape=shape)
+    n = normal_after_tilt(shape, est.distance[0], est.normal_tool[0])
+    z = -n
+    t = cyl.intersect((-0.2 * z)[None], z[None])[0]
+    hit = -0.2 * z + t * z
+    np.testing.assert_allclose(cyl.normal_at(hit[None])[0], n, atol=1e-10)
+    # and it differs from the estimate at the untilted axis by up to offset * tan(theta) / R
+    # (only the tilt across the cylinder axis moves the normal)
+    moved = np.rad2deg(angle_between(n, est.normal_tool[0]))
+    bound = np.rad2deg(abs(offset) * np.tan(est.theta[0]) / radius)
+    assert 0.3 * bound < moved < 1.05 * bound

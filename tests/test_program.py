@@ -162,14 +162,14 @@ def test_output_is_written_atomically(tmp_path, monkeypatch):
     out = tmp_path / "c.csv"
     out.write_text("previous contents\n")
 
-    class Boom(Exception):
+    class BoomError(Exception):
         pass
 
     def rows():
         yield {"a": 1}
-        raise Boom
+        raise BoomError
 
-    with pytest.raises(Boom):
+    with pytest.raises(BoomError):
         tables.write_table(out, ["a"], rows())
     assert out.read_text() == "previous contents\n"
     assert [p.name for p in tmp_path.iterdir()] == ["c.csv"]

@@ -268,3 +268,7 @@ def test_bad_bus_arguments():
         SensorBus(urls + urls[:1])
     with pytest.raises(InputError):
         SensorBus(urls + ["socket://127.0.0.1:1"], timeout=0.0)
+    for bad in ("nosuchscheme://x", "socket://127.0.0.1:notaport"):
+        with pytest.raises(InputError) as err:
+            SensorBus(urls + [bad])
+        assert err.value.column == "url" and err.value.value == bad

@@ -25,8 +25,6 @@ from drillnormal.sensors.protocol import (
     DEFAULT_CODEC,
     Command,
     ReplyDecoder,
-    laser_frame,
-    read_frame,
 )
 from drillnormal.sensors.scene import Scene, parse_surface, shape_of, surface_in_tool, true_theta
 from drillnormal.sensors.simulator import FaultPlan, SensorEngine, SensorSimulator, line_time, parse_faults

@@ -16,7 +16,6 @@ manipulability and condition number, and the reason of a failure (``unreachable`
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -43,6 +42,7 @@ __all__ = [
 ]
 
 FAILURE_REASONS = ("unreachable", "joint_limit", "singular", "iteration_cap")
+SINGULAR_CONDITION_INV = 1e-4  #: a failure at a Jacobian with sigma_min / sigma_max below this is "singular"
 _LIMIT_ACTIVE = 1e-6  # a joint this close to a limit counts as at the limit [rad | m]
 
 
@@ -107,7 +107,6 @@ class _Attempt:
     error: float  # last weighted squared error
     stalled: bool
     limit_blocked: bool
-    stationary: bool
 
 
 def reach_bound(robot: Robot) -> tuple[np.ndarray, float]:
@@ -169,7 +168,7 @@ class IKSolver:
         q_posture = self._posture(q0)
         centre, radius = self._reach
         if np.linalg.norm(T_base_tool_target.translation - centre) > radius:
-            return self._result(T_base_tool_target, q0, _Attempt(q0, False, 0, 0, np.inf, True, False, True), 1, "unreachable")
+            return self._result(T_base_tool_target, q0, _Attempt(q0, False, 0, 0, np.inf, True, False), 1, "unreachable")
         attempt = self._run(T_base_tool_target, q0, q_posture)
         first, best = attempt, attempt
         starts, iterations, qp_solves = 1, attempt.iterations, attempt.qp_solves
@@ -184,7 +183,7 @@ class IKSolver:
             if attempt.converged or attempt.error < best.error:
                 best = attempt
         final = best if best.converged else first
-        final = _Attempt(final.q, final.converged, iterations, qp_solves, final.error, final.stalled, final.limit_blocked, final.stationary)
+        final = _Attempt(final.q, final.converged, iterations, qp_solves, final.error, final.stalled, final.limit_blocked)
         return self._result(T_base_tool_target, q0, final, starts, None)
 
     def _local_start(self, q0: np.ndarray) -> np.ndarray:
@@ -218,7 +217,7 @@ class IKSolver:
             r, Jr, _ = ik.linearize(q, T_target)
             dp, dr = ik.errors(r)
             if dp <= ptol and dr <= otol and inside:
-                return _Attempt(q, True, it, qp_solves, 0.0, False, False, False)
+                return _Attempt(q, True, it, qp_solves, 0.0, False, False)
             if it == o.max_iterations:
                 break
             A, b = ik.weigh(r, Jr)
@@ -246,9 +245,7 @@ class IKSolver:
                 since_best += 1
                 if since_best >= o.stall_iterations:
                     break
-        g = A.T @ b
-        stationary = bool(math.sqrt(g @ g) <= 1e-6 * max(float(np.linalg.norm(A)) * math.sqrt(err), 1e-300))
-        return _Attempt(q, False, it, qp_solves, err, since_best >= o.stall_iterations, blocked, stationary)
+        return _Attempt(q, False, it, qp_solves, err, since_best >= o.stall_iterations, blocked)
 
     def _limit_blocked(self, q: np.ndarray, free: np.ndarray, dq: np.ndarray) -> bool:
         """Whether a position limit (not just the step limit) stopped the free step."""
@@ -270,12 +267,13 @@ class IKSolver:
         converged = attempt.converged and dp <= o.position_tolerance and dr <= o.orientation_tolerance and inside
         J = pin.computeFrameJacobian(robot.model, self._jac_data, q, robot.tool_frame_id, pin.ReferenceFrame.LOCAL)
         if not converged and reason is None:
+            sv = _dgesdd(J, compute_uv=0)[1]
             if attempt.limit_blocked:
                 reason = "joint_limit"
-            elif attempt.stalled and attempt.stationary:
-                reason = "unreachable"
-            elif attempt.stalled:
+            elif sv[-1] <= SINGULAR_CONDITION_INV * sv[0]:
                 reason = "singular"
+            elif attempt.stalled:
+                reason = "unreachable"  # a local minimum of the error at a regular configuration
             else:
                 reason = "iteration_cap"
         q.setflags(write=False)

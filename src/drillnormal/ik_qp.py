@@ -10,13 +10,16 @@ weights :math:`W` the step :math:`\\delta` solves
 
 .. math::
     \\min_\\delta \\tfrac12 \\|W^{1/2}(J_r\\delta + r)\\|^2 + \\tfrac12\\lambda\\|\\delta\\|^2
-    + \\tfrac12\\mu\\,\\|N(\\delta - q_{post}\\ominus q)\\|^2
+    \\;\\big[+ \\tfrac12\\mu\\,\\delta^T N\\delta - g(\\mu+\\lambda)\\,(N d)^T\\delta\\big]
     \\quad \\text{s.t.}\\quad l \\le \\delta \\le u
 
 - :math:`\\lambda = \\lambda_0 + \\lambda_e\\|W^{1/2} r\\|^2` (Levenberg-Marquardt damping: large far
   from the target and near singularities, vanishing at the solution so convergence stays quadratic);
-- :math:`N` projects onto the null space of the weighted task (redundant arms such as the track,
-  and the free spin): the posture term moves only there, so it never biases the solution;
+- redundancy (the 7-axis track, the free spin): by default (``posture_weight = 0``) each step is
+  the minimum-norm one, so the arm moves as little as possible from its start — no flips along the
+  track. The bracketed posture term (``posture_weight`` mu > 0) pulls toward :math:`q_{post}`,
+  :math:`d = q_{post}\\ominus q`, by a fraction g per iteration, only inside the null space N of the
+  weighted task, so it never biases the solution (it is dropped on iterations where a bound binds);
 - bounds :math:`l, u` hold the step limit and the position limits; a start outside a limit gets
   bounds that push it back in (never an infeasible box).
 
@@ -26,9 +29,9 @@ iteration (same tip and axis, spin of the current pose), so the axial error neve
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
-import math
 
 import numpy as np
 import pinocchio as pin
@@ -64,8 +67,10 @@ class IKOptions:
         damping: constant Tikhonov damping lambda_0 [-].
         error_damping: Levenberg-Marquardt factor lambda_e (times the squared weighted error).
         max_step: largest change of one joint per iteration [rad | m].
-        posture_weight: weight mu of the null-space posture term (redundant tasks only).
-        q_posture: posture to stay near (nq,); ``None`` = the start (minimal motion).
+        posture_weight: weight mu of the null-space posture term (redundant tasks only);
+            0 = minimum-norm steps (minimal motion from the start).
+        posture_gain: fraction g of the null-space posture error removed per iteration.
+        q_posture: posture to pull toward (nq,); ``None`` = the start.
         fast_path: take the closed-form step when no bound binds (the exact QP optimum then);
             ``False`` sends every iteration to the QP backend.
         local_restarts: starts near ``q0`` tried when the first fails (``q0`` moved by up to
@@ -205,7 +210,7 @@ class DifferentialIK:
     def errors(self, r: np.ndarray) -> tuple[float, float]:
         """Position [m] and orientation [rad] error of the last :meth:`linearize` (free spin: axis angle).
 
-        ``r`` is that call's residual: its angular part is exactly :math:`\log_3(R^{*T} R)`.
+        ``r`` is that call's residual: its angular part is exactly :math:`\\log_3(R^{*T} R)`.
         """
         dp = self.T.translation - self.T_goal.translation
         if self.options.free_spin:

@@ -36,7 +36,15 @@ from .errors import InputError
 from .head import PaperParameters, SensorHead
 from .surfaces import Cylinder, Sphere, Surface
 
-__all__ = ["CylinderShape", "NormalEstimate", "SphereShape", "declinations_from_normal", "estimate_normal", "normal_from_declinations"]
+__all__ = [
+    "CylinderShape",
+    "NormalEstimate",
+    "SphereShape",
+    "declinations_from_normal",
+    "estimate_normal",
+    "normal_after_tilt",
+    "normal_from_declinations",
+]
 
 _IRLS_ITERATIONS = 4
 _GN_ITERATIONS = 12
@@ -131,6 +139,33 @@ def declinations_from_normal(normal_tool: np.ndarray) -> tuple[np.ndarray, np.nd
     theta2 = np.arctan2(n[..., 1], up)
     theta = np.arctan2(np.hypot(n[..., 0], n[..., 1]), up)
     return theta1, theta2, theta
+
+
+def normal_after_tilt(shape: Shape, distance: float, normal_tool: np.ndarray, iterations: int = 4) -> np.ndarray:
+    """The normal where the *tilted* tool axis meets a known-radius skin, the tip held fixed.
+
+    :func:`estimate_normal` gives the normal where the current axis meets the skin. When the
+    tip is a distance ``d`` off the skin, tilting about the tip by :math:`\theta` moves the
+    piercing point by about :math:`d\tan\theta`, where the normal differs by
+    :math:`d\tan\theta/R`. This fixed-point iteration on the fitted surface (a contraction
+    by about :math:`d/R`) returns the normal that the tilted axis really meets.
+
+    Args:
+        shape: the panel model used for the estimate (a single set: ``shape.take([i])``).
+        distance: ``NormalEstimate.distance`` of the set [m].
+        normal_tool: ``NormalEstimate.normal_tool`` of the set ``(3,)``.
+    """
+    n0 = np.asarray(normal_tool, dtype=float).reshape(1, 3)
+    surface = shape.surface(np.array([[0.0, 0.0, float(distance)]]), n0)
+    n = n0[0]
+    for _ in range(iterations):
+        z = -n
+        start = -0.2 * z  # behind the tip, on the tilted axis
+        t = surface.intersect(start[None, None, :], z[None, None, :])[0, 0]
+        if not np.isfinite(t):
+            return n0[0]
+        n = surface.normal_at((start + t * z)[None, None, :])[0, 0]
+    return n
 
 
 def _statuses(h: np.ndarray, valid: np.ndarray) -> tuple[str, ...]:

@@ -72,9 +72,7 @@ def _unit_normal(normal_tool: np.ndarray) -> np.ndarray:
         raise InputError("normal_tool has zero length", column="normal_tool", value=n.tolist())
     n = n / norm
     if n[2] >= 0.0:
-        raise InputError(
-            "the outward normal must point back at the tool (negative z in tool coordinates)", column="normal_tool", value=n.tolist()
-        )
+        raise InputError("the outward normal must point back at the tool (negative z in tool coordinates)", column="normal_tool", value=n.tolist())
     return n
 
 

@@ -8,7 +8,7 @@ flange. A *cell* is a TOML file in ``robots/`` (package ``drillnormal.robots_dat
     description = "Universal Robots UR10 ..."
     urdf = "example-robot-data:robots/ur_description/urdf/ur10_joint_limited_robot.urdf"
     flange = "tool0"
-    head = "paper_nominal_head.toml"   # optional; relative to the cell file
+    head = "paper_nominal_head.toml"   # optional (default: the bundled nominal head); relative to the cell file
     [base]                             # optional: pose of the URDF root in the base frame
     xyz_mm = [0.0, 0.0, 0.0]
     abc_deg = [0.0, 0.0, 0.0]
@@ -430,8 +430,11 @@ def read_cell(path: str | Path) -> CellDescription:
         if not isinstance(data.get(key), str):
             raise InputError(f"missing or non-text key {key!r}", path=p, column=key)
     urdf, dirs = _resolve_urdf(data["urdf"], path.parent, p)
-    head = Path(data.get("head", "paper_nominal_head.toml"))
-    head = head if head.is_absolute() else path.parent / head
+    if "head" in data:
+        head = Path(str(data["head"]))
+        head = head if head.is_absolute() else path.parent / head
+    else:
+        head = nominal_head_path()
     base_table = data.get("base", {})
     base = pose_from_xyzabc(
         _numbers(base_table.get("xyz_mm", [0, 0, 0]), 3, p, "base.xyz_mm") * 1e-3,

@@ -142,7 +142,7 @@ def node_name(text: str) -> str:
 
 
 def draw_head(node: meshcat.Visualizer, head: SensorHead, T_base_tool: pin.SE3, palette: Palette) -> None:
-    """The head at ``T_base_tool``: spindle from the flange, drill bit to the tip, sensor bodies."""
+    """The head at ``T_base_tool``: spindle from the flange (translucent), drill bit to the tip, sensor bodies."""
     node.set_transform(T_base_tool.homogeneous)
     o, d = head.origins, head.directions
     p_flange = head.T_flange_tool.inverse().translation
@@ -152,7 +152,8 @@ def draw_head(node: meshcat.Visualizer, head: SensorHead, T_base_tool: pin.SE3, 
     top = float(p_flange[2])
     if top < bottom:
         L = bottom - top
-        node["spindle"].set_object(mg.Cylinder(L, max(0.35 * radial, 0.004)), mg.MeshPhongMaterial(color=hex_color(palette.spindle)))
+        spindle = mg.MeshPhongMaterial(color=hex_color(palette.spindle), opacity=0.35, transparent=True)  # the axes inside stay visible
+        node["spindle"].set_object(mg.Cylinder(L, max(0.35 * radial, 0.004)), spindle)
         node["spindle"].set_transform(placement_along(np.array([0.0, 0.0, top]), z, L / 2))
     bit = -bottom if bottom < 0.0 else 0.0
     if bit > 0.0:
@@ -183,9 +184,9 @@ def draw_panel(node: meshcat.Visualizer, surface_base: Surface, center: np.ndarr
     node.set_object(mg.TriangularMeshGeometry(vertices, faces), material)
 
 
-def draw_normal(node: meshcat.Visualizer, point_base: np.ndarray, normal_base: np.ndarray, palette: Palette, length: float = 0.06) -> None:
+def draw_normal(node: meshcat.Visualizer, point_base: np.ndarray, normal_base: np.ndarray, palette: Palette, length: float = 0.09) -> None:
     """The measured outward normal: an arrow of ``length`` [m] from the surface point."""
-    set_arrow(node, point_base, normal_base, length, palette.normal, 0.0012)
+    set_arrow(node, point_base, normal_base, length, palette.normal, 0.0013)
 
 
 def draw_tool_axis(node: meshcat.Visualizer, T_base_tool: pin.SE3, rgb: tuple[float, float, float], length: float = 0.06) -> None:

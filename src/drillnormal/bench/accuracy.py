@@ -14,7 +14,7 @@ and compares, per position ``k`` of a sequence,
 The floor is the vector error with perfectly known geometry and no linearity error
 (Monte Carlo on the very readings of stage 2, so every ratio is paired), and the
 Cramer-Rao bound of the same poses (:func:`crb_angle_covariance`), which it should meet.
-All inside quantities are SI; :meth:`AccuracyReport.to_json` gives mm/deg.
+All quantities are SI; ``drillnormal bench accuracy --json`` reports them in mm/deg.
 """
 
 from __future__ import annotations
@@ -33,17 +33,18 @@ from ..surfaces import Cylinder, Plane, Surface
 from .virtual import PLANS, InstallationErrors, Readout, VirtualHead, simulate_blocks
 
 __all__ = [
+    "METHODS",
     "AccuracyReport",
     "BenchSettings",
     "MethodFigures",
     "angle_between",
+    "compare_plans",
     "crb_angle_covariance",
     "crb_mean_error",
     "error_budget",
     "expected_angle_error",
     "floor_vs_height",
     "floor_vs_samples",
-    "compare_plans",
     "random_poses",
     "run_accuracy",
     "table_sequences",
@@ -112,7 +113,7 @@ class MethodFigures:
 
 @dataclass(frozen=True)
 class AccuracyReport:
-    """Everything one bench run measured (SI); :meth:`to_json` for mm/deg."""
+    """Everything one bench run measured (SI; the CLI reports it in mm/deg)."""
 
     settings: BenchSettings
     seed: int | None
@@ -125,61 +126,6 @@ class AccuracyReport:
     budget: tuple[dict[str, Any], ...] = ()
     height: tuple[dict[str, Any], ...] = ()
     averaging: tuple[dict[str, Any], ...] = ()
-
-    def to_json(self) -> dict[str, Any]:
-        """The report with mm/deg names (``floor_mean_err_deg``, ``full.mean_err_deg``, ...)."""
-        deg = np.rad2deg
-
-        def figures(f: MethodFigures) -> dict[str, Any]:
-            out = {k: float(deg(getattr(f, k))) for k in ("mean_err", "p95_err", "max_err", "mean_abs_err_paper_metric", "max_abs_err_paper_metric")}
-            out = {f"{k}_deg": v for k, v in out.items()}
-            out["ratio_to_floor"] = f.ratio_to_floor
-            out["per_step"] = [{"step_deg": float(deg(s)), "mean_abs_err_paper_metric_deg": float(deg(a)), "mean_err_deg": float(deg(e))} for s, (a, e) in f.per_step.items()]
-            return out
-
-        s = self.settings
-        settings = {
-            "seed": self.seed,
-            "sigma_mm": s.sigma * 1e3,
-            "resolution_mm": s.resolution * 1e3,
-            "effective_sigma_mm": s.readout().effective_sigma * 1e3,
-            "linearity_pct_fs": s.linearity * 100.0,
-            "linearity_shape": s.linearity_shape,
-            "samples": s.samples,
-            "averaging": s.averaging,
-            "errors": {"angle_deg": float(deg(s.angle_error)), "spacing_mm": s.spacing_error * 1e3, "out_of_plane_deg": float(deg(s.out_of_plane)),
-                       "disk_deg": float(deg(s.disk)), "origin_sd_mm": s.origin_sd * 1e3},
-            "max_tilt_deg": float(deg(s.max_tilt)),
-            "steps_deg": [float(v) for v in deg(s.steps)],
-            "steps_per_sequence": s.steps_per_sequence,
-            "sequences_per_step": s.sequences,
-            "trials": s.trials,
-            "standoff_mm": s.standoff * 1e3,
-            "standoff_jitter_mm": s.standoff_jitter * 1e3,
-            "height_jitter_mm": s.height_jitter * 1e3,
-            "block_angle_sd_deg": float(deg(s.block_angle_sd)),
-            "theodolite_sigma_deg": float(deg(s.theodolite_sigma)),
-            "paper_plan": s.paper_plan,
-            "full_plan": s.full_plan,
-            "repeats": s.repeats,
-            "cylinder_radius_mm": None if s.cylinder_radius is None else s.cylinder_radius * 1e3,
-            "positions_per_method": int(len(self.samples["full"]["err"])),
-        }
-        out: dict[str, Any] = {
-            "floor_mean_err_deg": float(deg(self.floor.mean_err)),
-            "floor_p95_err_deg": float(deg(self.floor.p95_err)),
-            "floor_max_err_deg": float(deg(self.floor.max_err)),
-            "floor_crb_mean_err_deg": None if not np.isfinite(self.floor_crb_mean) else float(deg(self.floor_crb_mean)),
-            "floor": figures(self.floor),
-            **{m: figures(f) for m, f in self.methods.items()},
-            "settings": settings,
-        }
-        if self.error_vs_tilt:
-            out["error_vs_tilt"] = {f"{k}_deg" if k == "tilt" else f"{k}_mean_err_deg": [float(v) for v in deg(a)] for k, a in self.error_vs_tilt.items()}
-        for key, rows in (("plans", self.plans), ("error_budget", self.budget), ("floor_vs_height", self.height), ("floor_vs_samples", self.averaging)):
-            if rows:
-                out[key] = list(rows)
-        return out
 
 
 def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -277,13 +223,25 @@ def _surfaces(settings: BenchSettings, normals: np.ndarray, points: np.ndarray, 
 def _figures(err: np.ndarray, abs_err: np.ndarray, steps: np.ndarray, floor_mean: float) -> MethodFigures:
     per = {float(s): (float(np.nanmean(abs_err[steps == s])), float(np.nanmean(err[steps == s]))) for s in np.unique(steps)}
     mean = float(np.nanmean(err))
-    return MethodFigures(mean, float(np.nanpercentile(err, 95)), float(np.nanmax(err)), float(np.nanmean(abs_err)), float(np.nanmax(abs_err)),
-                         mean / floor_mean if floor_mean > 0 else float("nan"), per)
+    return MethodFigures(
+        mean,
+        float(np.nanpercentile(err, 95)),
+        float(np.nanmax(err)),
+        float(np.nanmean(abs_err)),
+        float(np.nanmax(abs_err)),
+        mean / floor_mean if floor_mean > 0 else float("nan"),
+        per,
+    )
 
 
 def _estimators(vh: VirtualHead, cal_paper: CalibrationResult, cal_full: CalibrationResult) -> dict[str, tuple[SensorHead, str]]:
-    """name -> (head, method) for the floor and the three methods."""
-    return {"floor": (vh.head, "plane"), "uncalibrated": (nominal_paper_head(), "plane"), "paper": (cal_paper.head, "paper"), "full": (cal_full.head, "plane")}
+    """Name -> (head, method) for the floor and the three methods."""
+    return {
+        "floor": (vh.head, "plane"),
+        "uncalibrated": (nominal_paper_head(), "plane"),
+        "paper": (cal_paper.head, "paper"),
+        "full": (cal_full.head, "plane"),
+    }
 
 
 def _normals(estimators, h: np.ndarray, h_floor: np.ndarray, shapes: list[CylinderShape] | None) -> dict[str, np.ndarray]:
@@ -297,7 +255,9 @@ def _normals(estimators, h: np.ndarray, h_floor: np.ndarray, shapes: list[Cylind
     return out
 
 
-def _stage_two(vh: VirtualHead, estimators, settings: BenchSettings, rng: np.random.Generator, acc: dict[str, dict[str, list]]) -> tuple[np.ndarray, np.ndarray]:
+def _stage_two(
+    vh: VirtualHead, estimators, settings: BenchSettings, rng: np.random.Generator, acc: dict[str, dict[str, list]]
+) -> tuple[np.ndarray, np.ndarray]:
     """Run the table sequences of one head; append per-position samples to ``acc``."""
     K = settings.steps_per_sequence
     all_n, all_p = [], []
@@ -350,7 +310,9 @@ def _error_vs_tilt(heads, settings: BenchSettings, rng: np.random.Generator, til
             points[:, 2] = settings.standoff + rng.normal(0.0, settings.standoff_jitter, n)
             t = vh.true_distances(Plane(points, normals))
             noise = vh.readout.draw_noise(rng, t.shape)
-            est = _normals(_estimators(vh, cal_p, cal_f), vh.readout.apply(t, noise, vh.head.sensor), vh.readout.apply(t, noise, vh.head.sensor, False), None)
+            est = _normals(
+                _estimators(vh, cal_p, cal_f), vh.readout.apply(t, noise, vh.head.sensor), vh.readout.apply(t, noise, vh.head.sensor, False), None
+            )
             for name, n_hat in est.items():
                 errs.setdefault(name, []).append(angle_between(n_hat, normals))
         for name, e in errs.items():
@@ -358,7 +320,9 @@ def _error_vs_tilt(heads, settings: BenchSettings, rng: np.random.Generator, til
     return {k: np.array(v) for k, v in out.items()}
 
 
-def _eval_head(vh: VirtualHead, head: SensorHead, method: str, settings: BenchSettings, rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _eval_head(
+    vh: VirtualHead, head: SensorHead, method: str, settings: BenchSettings, rng: np.random.Generator, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Systematic (noise-free, linearity kept), total and floor errors [rad] on random planes."""
     normals = random_poses(rng, n, settings.max_tilt)
     points = np.zeros((n, 3))
@@ -372,7 +336,9 @@ def _eval_head(vh: VirtualHead, head: SensorHead, method: str, settings: BenchSe
     return systematic, total, floor
 
 
-def compare_plans(settings: BenchSettings, rng: np.random.Generator, plans: tuple[str, ...] = tuple(PLANS), n_heads: int = 6, n_eval: int = 1000) -> tuple[dict[str, Any], ...]:
+def compare_plans(
+    settings: BenchSettings, rng: np.random.Generator, plans: tuple[str, ...] = tuple(PLANS), n_heads: int = 6, n_eval: int = 1000
+) -> tuple[dict[str, Any], ...]:
     """Each plan x method on the same ``n_heads`` virtual heads: systematic error (the
     calibration's own, on noise-free planes), total error and its ratio to the floor.
     A plan the method refuses (:class:`NotIdentifiable`) is reported once, with the reason."""
@@ -395,8 +361,12 @@ def compare_plans(settings: BenchSettings, rng: np.random.Generator, plans: tupl
                     bucket.append(value)
             if row["refused"] is None:
                 s, t, f = (np.concatenate(v) for v in (sys_e, tot_e, flo_e))
-                row.update(systematic_mean_err_deg=float(np.rad2deg(np.nanmean(s))), mean_err_deg=float(np.rad2deg(np.nanmean(t))),
-                           max_err_deg=float(np.rad2deg(np.nanmax(t))), ratio_to_floor=float(np.nanmean(t) / np.nanmean(f)))
+                row.update(
+                    systematic_mean_err_deg=float(np.rad2deg(np.nanmean(s))),
+                    mean_err_deg=float(np.rad2deg(np.nanmean(t))),
+                    max_err_deg=float(np.rad2deg(np.nanmax(t))),
+                    ratio_to_floor=float(np.nanmean(t) / np.nanmean(f)),
+                )
             rows.append(row)
     return tuple(rows)
 
@@ -425,17 +395,31 @@ def error_budget(settings: BenchSettings, rng: np.random.Generator, n_heads: int
     return tuple(rows)
 
 
-def _floor_at(head: SensorHead, readout: Readout, normals: np.ndarray, points: np.ndarray, rng: np.random.Generator) -> tuple[float, float, float]:
-    """(Monte Carlo mean error, CRB mean error, fraction of sets with 4 readings) [rad]."""
+def _floor_at(head: SensorHead, readout: Readout, normals: np.ndarray, points: np.ndarray, rng: np.random.Generator) -> dict[str, float]:
+    """Floor figures on the sets whose four spots are all in range: Monte Carlo and CRB mean
+    error [rad], the fraction of such sets, and the extreme true readings [m]."""
     t = head.readings(Plane(points, normals))
-    h = readout.read(t, head.sensor, rng)
-    mc = angle_between(estimate_normal(head, h).normal_tool, normals)
-    return float(np.nanmean(mc)), crb_mean_error(head, normals, points, readout.effective_sigma), float(np.mean(np.all(np.isfinite(t), axis=1)))
+    full = np.all(np.isfinite(t), axis=1)
+    h = readout.read(t[full], head.sensor, rng)
+    mc = angle_between(estimate_normal(head, h).normal_tool, normals[full])
+    d = head.distances(Plane(points, normals))
+    return {
+        "mc": float(np.nanmean(mc)),
+        "crb": crb_mean_error(head, normals[full], points[full], readout.effective_sigma),
+        "fraction": float(np.mean(full)),
+        "h_min": float(np.nanmin(d)),
+        "h_max": float(np.nanmax(d)),
+    }
 
 
-def floor_vs_height(settings: BenchSettings, rng: np.random.Generator, working_mm: tuple[float, ...] = (22, 24, 26, 28, 30, 32, 35, 40, 45), n: int = 4000) -> tuple[dict[str, Any], ...]:
+def floor_vs_height(
+    settings: BenchSettings, rng: np.random.Generator, working_mm: tuple[float, ...] = (22, 24, 26, 28, 30, 32, 35, 40, 45), n: int = 4000
+) -> tuple[dict[str, Any], ...]:
     """The floor (known nominal geometry) against the working height, given as the reading
-    on a square surface [mm]; tilts up to ``max_tilt``. Lower readings spread the spots."""
+    on a square surface [mm]; tilts up to ``max_tilt``. Lower readings spread the spots
+    (lower floor) but push the near spots out of range: the floor is taken over the
+    complete sets, ``in_range_fraction`` says how many there are, ``reading_min_mm`` /
+    ``reading_max_mm`` give the true readings' extremes (the margin to the range)."""
     head, readout = nominal_paper_head(), settings.readout()
     rows = []
     for h0 in working_mm:
@@ -443,14 +427,26 @@ def floor_vs_height(settings: BenchSettings, rng: np.random.Generator, working_m
         normals = random_poses(rng, n, settings.max_tilt)
         points = np.zeros((n, 3))
         points[:, 2] = z
-        mc, crb, frac = _floor_at(head, readout, normals, points, rng)
+        f = _floor_at(head, readout, normals, points, rng)
         spots = head.spots(np.full(4, h0 * 1e-3))
-        rows.append({"working_reading_mm": float(h0), "standoff_mm": z * 1e3, "spot_spacing_mm": float(np.linalg.norm(spots[1] - spots[0]) * 1e3),
-                     "floor_mean_err_deg": float(np.rad2deg(mc)), "crb_mean_err_deg": float(np.rad2deg(crb)), "in_range_fraction": frac})
+        rows.append(
+            {
+                "working_reading_mm": float(h0),
+                "standoff_mm": z * 1e3,
+                "spot_spacing_mm": float(np.linalg.norm(spots[1] - spots[0]) * 1e3),
+                "floor_mean_err_deg": float(np.rad2deg(f["mc"])),
+                "crb_mean_err_deg": float(np.rad2deg(f["crb"])),
+                "in_range_fraction": f["fraction"],
+                "reading_min_mm": f["h_min"] * 1e3,
+                "reading_max_mm": f["h_max"] * 1e3,
+            }
+        )
     return tuple(rows)
 
 
-def floor_vs_samples(settings: BenchSettings, rng: np.random.Generator, samples: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64), n: int = 4000) -> tuple[dict[str, Any], ...]:
+def floor_vs_samples(
+    settings: BenchSettings, rng: np.random.Generator, samples: tuple[int, ...] = (1, 2, 4, 8, 16, 32, 64), n: int = 4000
+) -> tuple[dict[str, Any], ...]:
     """The floor against the samples averaged per reading, sensor- and host-side averaging."""
     head = nominal_paper_head()
     rows = []
@@ -460,9 +456,16 @@ def floor_vs_samples(settings: BenchSettings, rng: np.random.Generator, samples:
             normals = random_poses(rng, n, settings.max_tilt)
             points = np.zeros((n, 3))
             points[:, 2] = settings.standoff
-            mc, crb, _ = _floor_at(head, readout, normals, points, rng)
-            rows.append({"samples": k, "averaging": mode, "effective_sigma_mm": readout.effective_sigma * 1e3,
-                         "floor_mean_err_deg": float(np.rad2deg(mc)), "crb_mean_err_deg": float(np.rad2deg(crb))})
+            f = _floor_at(head, readout, normals, points, rng)
+            rows.append(
+                {
+                    "samples": k,
+                    "averaging": mode,
+                    "effective_sigma_mm": readout.effective_sigma * 1e3,
+                    "floor_mean_err_deg": float(np.rad2deg(f["mc"])),
+                    "crb_mean_err_deg": float(np.rad2deg(f["crb"])),
+                }
+            )
     return tuple(rows)
 
 

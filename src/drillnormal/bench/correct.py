@@ -23,9 +23,9 @@ from ..io.tables import write_table
 from ..normal import CylinderShape
 from ..program.correct import CorrectionOptions, correct_program
 from ..program.panel import Panel, grid_program, small_rotation, surface_in_tool_frames
-from .virtual import Readout
 from ..program.records import correction_columns, correction_rows
 from ..robots import Robot, load_cell
+from .virtual import Readout
 
 __all__ = ["bench_correct", "demo_panel", "displaced"]
 

@@ -153,7 +153,7 @@ def dls_baseline(robot: Robot, damping: float = 1e-6, max_iterations: int = 100,
 
 
 def pink_baseline(robot: Robot, solver: str = "daqp", max_iterations: int = 100, dt: float = 1.0) -> Solve | None:
-    """pink's differential IK (a FrameTask on ``tool``, configuration limits), or ``None`` if pink is absent."""
+    """The pink baseline: pink's differential IK (a FrameTask on ``tool``, configuration limits), or ``None`` if pink is absent."""
     try:
         import pink
         from pink.tasks import FrameTask

@@ -299,11 +299,22 @@ _TWO = (-3e-3, 3e-3)
 PLANS: dict[str, CalibrationPlan] = {
     p.name: p
     for p in (
-        CalibrationPlan("paper", _PAPER_TILTS, tuple(_D([0.0, 90.0])), (0.0,), 5, "the paper's: 0/5/10/15/20 deg at azimuth 0 and 90 deg, one height"),
+        CalibrationPlan(
+            "paper", _PAPER_TILTS, tuple(_D([0.0, 90.0])), (0.0,), 5, "the paper's: 0/5/10/15/20 deg at azimuth 0 and 90 deg, one height"
+        ),
         CalibrationPlan("two-heights", _PAPER_TILTS, tuple(_D([0.0, 90.0])), _TWO, 5, "the paper's blocks, each at two flange heights 6 mm apart"),
         CalibrationPlan("pm-tilts", _PM_TILTS, tuple(_D([0.0, 90.0])), (0.0,), 5, "+-5/10/15/20 deg and 0 at azimuth 0 and 90 deg, one height"),
-        CalibrationPlan("pm-tilts-two-heights", _PM_TILTS, tuple(_D([0.0, 90.0])), _TWO, 5, "+-5/10/15/20 deg and 0 at azimuth 0 and 90 deg, two heights"),
-        CalibrationPlan("azimuth-sweep", _PAPER_TILTS, tuple(_D(np.arange(0.0, 360.0, 45.0))), _TWO, 5, "0/5/10/15/20 deg at 8 azimuths (45 deg apart), two heights"),
+        CalibrationPlan(
+            "pm-tilts-two-heights", _PM_TILTS, tuple(_D([0.0, 90.0])), _TWO, 5, "+-5/10/15/20 deg and 0 at azimuth 0 and 90 deg, two heights"
+        ),
+        CalibrationPlan(
+            "azimuth-sweep",
+            _PAPER_TILTS,
+            tuple(_D(np.arange(0.0, 360.0, 45.0))),
+            _TWO,
+            5,
+            "0/5/10/15/20 deg at 8 azimuths (45 deg apart), two heights",
+        ),
     )
 }
 

@@ -9,6 +9,7 @@ from ._common import add_json_flag, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``bench correct``."""
     p = sub.add_parser("correct", help="correct n synthetic targets end to end (target: <= 1 ms per target)")
     p.add_argument("--n", type=int, default=10_000, help="targets (default 10000)")
     p.add_argument("--baseline-n", type=int, default=500, help="targets for the cold-start baseline (default 500)")
@@ -19,6 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``bench correct``."""
     res = bench_correct(args.n, args.baseline_n, args.seed, args.cell)
     if args.json:
         print_json(res)

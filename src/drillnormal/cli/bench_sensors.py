@@ -63,6 +63,7 @@ def measure_throughput(baudrate: int, duration: float, transport: str = "tcp", s
         "seconds": elapsed,
         "sets_per_s": rate,
         "bytes_per_set_per_line": BYTES_PER_EXCHANGE * samples,
+        "line_time_per_set_s": BYTES_PER_EXCHANGE * samples * 10.0 / baudrate,
         "line_limit_sets_per_s": limit,
         "fraction_of_limit": rate / limit,
         "shared_line_limit_sets_per_s": baudrate / (10.0 * 4 * BYTES_PER_EXCHANGE * samples),

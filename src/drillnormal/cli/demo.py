@@ -8,6 +8,7 @@ from ._common import add_json_flag, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``demo``."""
     p = sub.add_parser("demo", help="the main job on embedded defaults: calibrate, measure, correct, report")
     p.add_argument("--out", default="drillnormal-demo", help="folder for the demo's files (default ./drillnormal-demo)")
     p.add_argument("--seed", type=int, default=2026)
@@ -16,6 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run the demo and print where its files went."""
     from ..bench.demo import run_demo
 
     res = run_demo(args.out, args.seed)

@@ -38,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_cells(args: argparse.Namespace) -> int:
+    """List the bundled cells."""
     cells = []
     for desc in list_cells():
         robot = load_cell(desc)
@@ -84,9 +85,7 @@ def _robot(args: argparse.Namespace) -> Robot:
 def edge_joint_values(robot: Robot, q: np.ndarray) -> dict[str, float]:
     """Joint name -> degrees (revolute, continuous) or millimetres (prismatic)."""
     values = robot.joint_values(q)
-    return {
-        name: float(v * 1e3 if kind == "prismatic" else np.rad2deg(v)) for name, kind, v in zip(robot.joint_names, robot.joint_kinds, values)
-    }
+    return {name: float(v * 1e3 if kind == "prismatic" else np.rad2deg(v)) for name, kind, v in zip(robot.joint_names, robot.joint_kinds, values)}
 
 
 def _q_from_edge(robot: Robot, text: str) -> np.ndarray:
@@ -116,6 +115,7 @@ def ik_record(robot: Robot, result: IKResult) -> dict[str, Any]:
 
 
 def run_ik(args: argparse.Namespace) -> int:
+    """Solve the IK of ``--pose``; exit status 0 when converged, 1 otherwise."""
     robot = _robot(args)
     pose = _numbers(args.pose, 6, "--pose")
     T_target = pose_from_xyzabc(pose[:3] * 1e-3, np.deg2rad(pose[3:]))

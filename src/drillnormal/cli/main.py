@@ -17,7 +17,8 @@ COMMAND_MODULES = (
     "program",  # correct, study, export
     "sensors",  # sensors simulate / read, align
     "viewer",  # view
-    "bench",  # bench ik / accuracy / correct
+    "virtual",  # simulate-blocks
+    "bench",  # bench ik / accuracy / correct / sensors
     "demo",  # demo
 )
 

@@ -17,6 +17,7 @@ from ._common import add_json_flag, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``normal`` and ``calibrate``."""
     p = sub.add_parser("normal", help="surface normal from four readings (a CSV file or live sensors)")
     p.add_argument("--head", help="head file (TOML); default: the bundled nominal paper head")
     src = p.add_mutually_exclusive_group(required=True)
@@ -85,6 +86,7 @@ def normal_records(est: NormalEstimate) -> list[dict[str, object]]:
 
 
 def run_normal(args: argparse.Namespace) -> int:
+    """Run ``normal``."""
     head = _head(args.head)
     shape = _shape(args)
     max_residual = args.max_residual_mm * 1e-3 if args.max_residual_mm is not None else None
@@ -170,6 +172,7 @@ def calibration_record(res: CalibrationResult, out: str) -> dict[str, object]:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
+    """Run ``calibrate``."""
     start = _head(args.head)
     data = read_calibration_csv(args.data)
     res = calibrate(data, method=args.method, start=start, reject_outliers=not args.keep_outliers)

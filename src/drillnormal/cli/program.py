@@ -21,6 +21,7 @@ from ._common import Progress, add_json_flag, add_quiet_flag, parse_vector, prin
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``correct`` and ``study``."""
     p = sub.add_parser("correct", help="correct a drill program from the readings taken at its targets")
     p.add_argument("--cell", required=True, help="robot cell (see `drillnormal cells`) or a cell TOML file")
     p.add_argument("--head", help="head file replacing the cell's (e.g. one `drillnormal calibrate` wrote)")
@@ -77,6 +78,7 @@ def _shape(args: argparse.Namespace, program) -> CylinderShape | SphereShape | N
 
 
 def run_correct(args: argparse.Namespace) -> int:
+    """Run ``correct``: read and check every input, correct, write atomically."""
     # read and check every input before computing or writing anything
     robot = load_cell(args.cell)
     head = load_head(args.head) if args.head else robot.head
@@ -164,6 +166,7 @@ def _study_records(results, robot_units: dict[str, str]) -> list[dict[str, objec
 
 
 def run_study_cmd(args: argparse.Namespace) -> int:
+    """Run ``study``."""
     from ..program.study import ArmSpec, run_study
     from ..robots import load_robot
 

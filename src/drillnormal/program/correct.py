@@ -23,7 +23,7 @@ import pinocchio as pin
 from ..head import SensorHead
 from ..ik import IKOptions, IKResult, IKSolver
 from ..io.programfile import DrillProgram
-from ..normal import CylinderShape, NormalEstimate, SphereShape, estimate_normal
+from ..normal import CylinderShape, NormalEstimate, SphereShape, estimate_normal, normal_after_tilt
 from ..posture import target_pose
 from ..robots import Robot
 
@@ -203,12 +203,16 @@ def _correct_one(
     if est.theta[i] > options.max_correction:
         return failed("refused", f"correction {np.rad2deg(est.theta[i]):.3f} deg exceeds the limit {np.rad2deg(options.max_correction):.3f} deg")
     distance = float(est.distance[i]) if options.move_to_surface else None
-    target = target_pose(T_nom, est.normal_tool[i], distance=distance, free_spin=options.free_spin)
+    normal_tool = est.normal_tool[i]
+    if options.shape is not None and not options.move_to_surface:
+        # the tip stays off the skin: aim at the normal the tilted axis will really meet
+        normal_tool = normal_after_tilt(options.shape.take(np.array([i])), float(est.distance[i]), normal_tool)
+    target = target_pose(T_nom, normal_tool, distance=distance, free_spin=options.free_spin)
     res = solver.solve(target.T_base_tool, q_nominal if q_nominal is not None else q_prev)
     iterations += res.iterations
     if not res.converged:
         return failed(res.reason or "iteration_cap", _failure(res))
-    normal_base = T_nom.rotation @ est.normal_tool[i]
+    normal_base = T_nom.rotation @ normal_tool
     return TargetCorrection(
         status="ok",
         reason="",

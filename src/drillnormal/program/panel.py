@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..head import SensorHead
 from ..io.programfile import DrillProgram
 from ..spatial import abc_from_rotation
 from ..surfaces import Cylinder

@@ -141,8 +141,8 @@ def align(
         method: ``"plane"`` or ``"paper"`` (see :func:`~drillnormal.normal.estimate_normal`).
         truth: optional ground-truth θ [rad] at the current pose (simulation), recorded per step.
         sigma_h: 1-sigma noise of each reading of a set [m] (e.g. accuracy / sqrt(samples)); when
-            given, the loop stops only once :math:`\theta + k\,\sigma_\theta <` ``tol``, with
-            :math:`\sigma_\theta` propagated from ``sigma_h`` through the estimate (finite differences),
+            given, the loop stops only once :math:`\\theta + k\\,\\sigma_\\theta <` ``tol``, with
+            :math:`\\sigma_\\theta` propagated from ``sigma_h`` through the estimate (finite differences),
             so noise cannot stop it early.
         confidence: ``k`` of that test.
 
@@ -177,7 +177,10 @@ def align(
 
 def _theta_sigma(head: SensorHead, h: np.ndarray, used: np.ndarray, method: str, shape: Shape | None, sigma_h: float) -> float:
     """1-sigma of θ [rad] for independent reading noise ``sigma_h`` [m]: central differences of
-    θ1, θ2 in each used reading, :math:`\sigma_\theta = \sigma_h \sqrt{\|\nabla\theta_1\|^2 + \|\nabla\theta_2\|^2}`."""
+    θ1, θ2 in each used reading:
+
+    .. math:: \\sigma_\\theta = \\sigma_h \\sqrt{\\|\\nabla\\theta_1\\|^2 + \\|\\nabla\\theta_2\\|^2}
+    """
     step = 1e-6  # [m]
     rows = np.repeat(h[None, :], 8, axis=0)
     for i in range(4):

@@ -157,7 +157,7 @@ class _Link:
             port = serial.serial_for_url(self.url, baudrate=self.bus.baudrate, timeout=self.bus.timeout,
                                          write_timeout=self.bus.timeout, do_not_open=True)
             port.open()
-        except _IO_ERRORS + (ValueError,) as exc:
+        except _IO_ERRORS + (ValueError, KeyError) as exc:
             self.error = f"disconnected: {exc}"
             self.retry_at = now + self.backoff
             kind = "reconnect failed" if self.bus._opened_once[self.index] else "open failed"
@@ -255,7 +255,7 @@ class SensorBus:
         max_drain_s: longest such wait [s].
         backoff_min, backoff_max: reconnect backoff bounds [s] (doubling in between).
 
-    Use as a context manager, or call :meth:`close`.
+    Use as a context manager, or call :meth:`close`. One bus is used from one thread at a time.
     """
 
     def __init__(self, urls: Sequence[str], *, baudrate: int = 9600, timeout: float = 0.1,
@@ -269,6 +269,13 @@ class SensorBus:
             raise InputError("the same URL given for two sensors", column="url", value=dup)
         if not timeout > 0.0:
             raise InputError("timeout must be > 0", column="timeout", value=timeout)
+        for url in urls:  # a malformed URL is bad input, not a sensor that went away
+            try:
+                port = serial.serial_for_url(url, baudrate=baudrate, do_not_open=True)
+                if hasattr(port, "from_url"):  # socket:// and rfc2217:// check host and port here
+                    port.from_url(port.portstr)
+            except (ValueError, KeyError, serial.SerialException) as exc:  # pyserial 3.5 can raise KeyError here
+                raise InputError(f"not a usable serial URL: {exc}", column="url", value=url) from None
         self.codecs = tuple(codecs) if isinstance(codecs, Sequence) else (codecs,) * 4
         if len(self.codecs) != 4:
             raise InputError("give one codec or four", column="codec", value=len(self.codecs))

@@ -242,8 +242,6 @@ class VirtualSensor:
             self._thread.join(timeout)
             self._thread = None
         self._port.down()
-        if isinstance(self._port, PtyPort):
-            self._port.remove_link()
         for fd in (self._wake_r, self._wake_w):
             if fd >= 0:
                 os.close(fd)
@@ -272,11 +270,12 @@ class VirtualSensor:
                 return
             now = time.monotonic()
             for ev in decoder.feed(data):
-                if isinstance(ev, FrameFault):
+                if isinstance(ev, FrameFault):  # a framed command with a bad BCC is refused, garbage ignored
                     reply = reply_frame(0, 0, ack=False) if ev.kind == "bcc" else None
                 else:
                     reply = self.engine.handle(ev)
-                self.stats["requests"] += 1
+                if reply is not None:
+                    self.stats["requests"] += 1
                 if reply is not None and not self._answer(reply, now):
                     decoder = CommandDecoder()
                     break
@@ -333,14 +332,13 @@ class SensorSimulator:
         noise: 1-sigma noise [m] (default: the head's sensor accuracy).
         resolution: quantization step [m] (default: the head's sensor resolution).
         faults: one fault plan for all four, or four.
-        seed: base seed (sensor ``i`` uses ``seed + i``).
+        seed: base seed of the noise and fault generators (each sensor derives its own).
     """
 
     def __init__(self, scene: Scene, *, codec: CountCodec = DEFAULT_CODEC, baudrate: float | None = 9600,
                  noise: float | None = None, resolution: float | None = None,
                  faults: FaultPlan | Sequence[FaultPlan] | None = None, response_s: float = 0.0, seed: int = 0) -> None:
-        self.scene = scene
-        self._args = dict(codec=codec, baudrate=baudrate, response_s=response_s, seed=seed)
+        self.scene, self.codec, self.baudrate, self.response_s, self.seed = scene, codec, baudrate, response_s, seed
         self.noise = scene.head.sensor.accuracy if noise is None else noise
         self.resolution = scene.head.sensor.resolution if resolution is None else resolution
         plans = faults if isinstance(faults, Sequence) else [faults] * 4
@@ -363,18 +361,20 @@ class SensorSimulator:
         return sim._start([PtyPort(link) for link in links])
 
     def _start(self, ports: list[TcpPort | PtyPort]) -> SensorSimulator:
-        codec, seed = self._args["codec"], int(self._args["seed"])  # type: ignore[call-overload]
         try:
             for i, port in enumerate(ports):
-                rng = np.random.default_rng([seed, i, 0])
-                engine = SensorEngine(lambda i=i: self.scene.distance(i), codec, self.noise, self.resolution, rng)  # type: ignore[misc]
-                sensor = VirtualSensor(engine, port, baudrate=self._args["baudrate"], faults=self._plans[i],  # type: ignore[arg-type]
-                                       response_s=float(self._args["response_s"]), seed=seed * 4 + i + 1, name=f"h{i + 1}")  # type: ignore[arg-type]
+                rng = np.random.default_rng([self.seed, i, 0])
+                engine = SensorEngine(self._beam(i), self.codec, self.noise, self.resolution, rng)
+                sensor = VirtualSensor(engine, port, baudrate=self.baudrate, faults=self._plans[i],
+                                       response_s=self.response_s, seed=self.seed * 4 + i + 1, name=f"h{i + 1}")
                 self.sensors += (sensor.start(),)
         except BaseException:
             self.close()
             raise
         return self
+
+    def _beam(self, i: int) -> Callable[[], float]:
+        return lambda: self.scene.distance(i)
 
     @property
     def urls(self) -> tuple[str, ...]:
@@ -382,6 +382,7 @@ class SensorSimulator:
         return tuple(s.url for s in self.sensors)
 
     def close(self) -> None:
+        """Stop every sensor (threads joined, ports and links removed)."""
         for s in self.sensors:
             s.close()
         self.sensors = ()

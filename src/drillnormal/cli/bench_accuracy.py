@@ -1,0 +1,205 @@
+"""``drillnormal bench accuracy``: the paper's two-stage experiment on virtual heads, against the floor.
+
+Stage 1 calibrates every virtual head (installation errors of the paper's size, the
+paper's sensors) with the paper method on the paper's blocks and with the full method
+on a two-height, +-tilt plan; stage 2 runs angular-table sequences of 0.1/1/2 deg steps.
+Reported per method: the vector error (angle between computed and true normal), the
+paper's abs_err, and the ratio to the floor the sensors' noise sets (Monte Carlo with
+perfectly known geometry on the same readings, and its Cramer-Rao bound).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+
+from ..bench.accuracy import METHODS, AccuracyReport, BenchSettings, MethodFigures, run_accuracy
+from ..bench.virtual import PLANS
+from ..errors import InputError
+from ._common import add_json_flag, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``bench accuracy`` to the bench subparsers."""
+    p = sub.add_parser("accuracy", help="the paper's calibration + angular-table experiment on virtual heads; errors vs the sensors' floor")
+    p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    p.add_argument(
+        "--trials", type=int, default=BenchSettings.trials, help=f"virtual heads, each calibrated and tested (default {BenchSettings.trials})"
+    )
+    p.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument("--sigma-mm", type=float, default=BenchSettings.sigma * 1e3, help="1-sigma sensor noise per sample (default 0.006)")
+    p.add_argument("--resolution-mm", type=float, default=BenchSettings.resolution * 1e3, help="reading resolution (default 0.002)")
+    p.add_argument(
+        "--linearity-pct", type=float, default=BenchSettings.linearity * 100, help="largest linearity error, %% of full scale (default 0.02)"
+    )
+    p.add_argument("--samples", type=int, default=1, help="samples averaged per reading (default 1)")
+    p.add_argument("--max-tilt-deg", type=float, default=12.0, help="largest surface tilt in stage 2 (default 12)")
+    p.add_argument("--cylinder-radius-mm", type=float, help="stage 2 on a convex cylinder of this radius (slower)")
+    p.add_argument("--paper-plan", choices=tuple(PLANS), default=BenchSettings.paper_plan, help="plan for the paper method")
+    p.add_argument("--full-plan", choices=tuple(PLANS), default=BenchSettings.full_plan, help="plan for the full method")
+    p.add_argument("--no-studies", action="store_true", help="skip error vs tilt, plan comparison, error budget, floor vs height/averaging")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def settings_from_args(args: argparse.Namespace) -> BenchSettings:
+    """The bench settings the flags ask for (mm/deg -> SI), checked."""
+    checks = (
+        ("--trials", args.trials >= 1),
+        ("--sigma-mm", np.isfinite(args.sigma_mm) and args.sigma_mm >= 0.0),
+        ("--resolution-mm", np.isfinite(args.resolution_mm) and args.resolution_mm >= 0.0),
+        ("--linearity-pct", np.isfinite(args.linearity_pct) and 0.0 <= args.linearity_pct < 5.0),
+        ("--samples", args.samples >= 1),
+        ("--max-tilt-deg", np.isfinite(args.max_tilt_deg) and 0.5 <= args.max_tilt_deg <= 30.0),
+        ("--cylinder-radius-mm", args.cylinder_radius_mm is None or (np.isfinite(args.cylinder_radius_mm) and args.cylinder_radius_mm >= 100.0)),
+    )
+    for flag, ok in checks:
+        if not ok:
+            raise InputError("value out of range (see --help)", column=flag, value=getattr(args, flag[2:].replace("-", "_")))
+    return BenchSettings(
+        sigma=args.sigma_mm * 1e-3,
+        resolution=args.resolution_mm * 1e-3,
+        linearity=args.linearity_pct / 100.0,
+        samples=args.samples,
+        max_tilt=float(np.deg2rad(args.max_tilt_deg)),
+        cylinder_radius=None if args.cylinder_radius_mm is None else args.cylinder_radius_mm * 1e-3,
+        paper_plan=args.paper_plan,
+        full_plan=args.full_plan,
+        trials=args.trials,
+    )
+
+
+def report_to_json(report: AccuracyReport) -> dict[str, Any]:
+    """The report with mm/deg names, as ``--json`` prints it (``floor_mean_err_deg``, ``full.mean_err_deg``, ...)."""
+    deg = np.rad2deg
+
+    def figures(f: MethodFigures) -> dict[str, Any]:
+        out = {k: float(deg(getattr(f, k))) for k in ("mean_err", "p95_err", "max_err", "mean_abs_err_paper_metric", "max_abs_err_paper_metric")}
+        out = {f"{k}_deg": v for k, v in out.items()}
+        out["ratio_to_floor"] = f.ratio_to_floor
+        out["per_step"] = [
+            {"step_deg": float(deg(s)), "mean_abs_err_paper_metric_deg": float(deg(a)), "mean_err_deg": float(deg(e))}
+            for s, (a, e) in f.per_step.items()
+        ]
+        return out
+
+    s = report.settings
+    settings = {
+        "seed": report.seed,
+        "sigma_mm": s.sigma * 1e3,
+        "resolution_mm": s.resolution * 1e3,
+        "effective_sigma_mm": s.readout().effective_sigma * 1e3,
+        "linearity_pct_fs": s.linearity * 100.0,
+        "linearity_shape": s.linearity_shape,
+        "samples": s.samples,
+        "averaging": s.averaging,
+        "errors": {
+            "angle_deg": float(deg(s.angle_error)),
+            "spacing_mm": s.spacing_error * 1e3,
+            "out_of_plane_deg": float(deg(s.out_of_plane)),
+            "disk_deg": float(deg(s.disk)),
+            "origin_sd_mm": s.origin_sd * 1e3,
+        },
+        "max_tilt_deg": float(deg(s.max_tilt)),
+        "steps_deg": [float(v) for v in deg(s.steps)],
+        "steps_per_sequence": s.steps_per_sequence,
+        "sequences_per_step": s.sequences,
+        "trials": s.trials,
+        "standoff_mm": s.standoff * 1e3,
+        "standoff_jitter_mm": s.standoff_jitter * 1e3,
+        "height_jitter_mm": s.height_jitter * 1e3,
+        "block_angle_sd_deg": float(deg(s.block_angle_sd)),
+        "theodolite_sigma_deg": float(deg(s.theodolite_sigma)),
+        "paper_plan": s.paper_plan,
+        "full_plan": s.full_plan,
+        "repeats": s.repeats,
+        "cylinder_radius_mm": None if s.cylinder_radius is None else s.cylinder_radius * 1e3,
+        "positions_per_method": int(len(report.samples["full"]["err"])),
+    }
+    out: dict[str, Any] = {
+        "floor_mean_err_deg": float(deg(report.floor.mean_err)),
+        "floor_p95_err_deg": float(deg(report.floor.p95_err)),
+        "floor_max_err_deg": float(deg(report.floor.max_err)),
+        "floor_crb_mean_err_deg": None if not np.isfinite(report.floor_crb_mean) else float(deg(report.floor_crb_mean)),
+        "floor": figures(report.floor),
+        **{m: figures(f) for m, f in report.methods.items()},
+        "settings": settings,
+    }
+    if report.error_vs_tilt:
+        out["error_vs_tilt"] = {
+            f"{k}_deg" if k == "tilt" else f"{k}_mean_err_deg": [float(v) for v in deg(a)] for k, a in report.error_vs_tilt.items()
+        }
+    for key, rows in (
+        ("plans", report.plans),
+        ("error_budget", report.budget),
+        ("floor_vs_height", report.height),
+        ("floor_vs_samples", report.averaging),
+    ):
+        if rows:
+            out[key] = list(rows)
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the bench; print the table or the JSON."""
+    settings = settings_from_args(args)
+    t0 = time.perf_counter()
+    report = run_accuracy(settings, seed=args.seed, studies=not args.no_studies)
+    out = report_to_json(report)
+    out["seconds"] = time.perf_counter() - t0
+    if args.plots:
+        from ..bench.plots import write_plots
+
+        out["plots"] = [str(p) for p in write_plots(report, args.plots)]
+    if args.json:
+        print_json(out)
+        return 0
+    _print_text(out)
+    return 0
+
+
+def _print_text(out: dict) -> None:
+    s = out["settings"]
+    print(
+        f"virtual bench: {s['trials']} heads, sigma {s['sigma_mm']} mm, resolution {s['resolution_mm']} mm, "
+        f"linearity +-{s['linearity_pct_fs']:g} % FS, tilts <= {s['max_tilt_deg']:g} deg, {s['positions_per_method']} table positions per method"
+    )
+    crb = out["floor_crb_mean_err_deg"]
+    print(
+        f"floor (known geometry): mean {out['floor_mean_err_deg']:.4f} deg, p95 {out['floor_p95_err_deg']:.4f}, max {out['floor_max_err_deg']:.4f}"
+        + (f"; Cramer-Rao {crb:.4f} deg" if crb is not None else "")
+    )
+    print(f"{'method':<14}{'mean':>9}{'p95':>9}{'max':>9}{'abs_err':>10}{'ratio':>8}   (deg; abs_err = the paper's metric, mean)")
+    for m in METHODS:
+        f = out[m]
+        print(
+            f"{m:<14}{f['mean_err_deg']:>9.4f}{f['p95_err_deg']:>9.4f}{f['max_err_deg']:>9.4f}{f['mean_abs_err_paper_metric_deg']:>10.4f}{f['ratio_to_floor']:>8.2f}"
+        )
+    if "plans" in out:
+        print("calibration plans (mean vector error, deg):")
+        for r in out["plans"]:
+            fig = (
+                "refused (not identifiable)"
+                if r["refused"]
+                else f"{r['mean_err_deg']:.4f} (systematic {r['systematic_mean_err_deg']:.4f}, ratio {r['ratio_to_floor']:.2f})"
+            )
+            print(f"  {r['plan']:<22}{r['method']:<6}{r['rows']:>4} rows  {fig}")
+    if "floor_vs_height" in out:
+        print(
+            "floor vs working height: "
+            + ", ".join(
+                f"{r['working_reading_mm']:g} mm: {r['floor_mean_err_deg']:.4f} ({100 * r['in_range_fraction']:.0f}% in range)"
+                for r in out["floor_vs_height"]
+            )
+        )
+    if "floor_vs_samples" in out:
+        print(
+            "floor vs samples (sensor averaging): "
+            + ", ".join(f"{r['samples']}: {r['floor_mean_err_deg']:.4f}" for r in out["floor_vs_samples"] if r["averaging"] == "sensor")
+        )
+    for p in out.get("plots", []):
+        print(f"wrote {p}")
+    print(f"{out['seconds']:.1f} s")
