@@ -164,3 +164,27 @@ def test_console_script_never_prints_a_traceback(tmp_path):
         text=True,
     )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+
+
+def test_normal_from_live_simulated_sensors(capsys, nominal):
+    """`drillnormal normal --url x4` against four protocol-true simulated sensors on 127.0.0.1."""
+    from drillnormal.sensors.scene import Scene
+    from drillnormal.sensors.simulator import SensorSimulator
+
+    scene = Scene.from_tool_spec(nominal, "plane:tilt_deg=3,azimuth_deg=30")
+    with SensorSimulator.tcp(scene, baudrate=115200) as sim:
+        argv = ["normal", "--json", "--samples", "4"]
+        for url in sim.urls:
+            argv += ["--url", url]
+        code, out, err = run(capsys, *argv)
+    assert code == 0, err
+    rec = json.loads(out)[0]
+    assert rec["status"] == "ok" and rec["sensor_status"] == {"h1": "ok", "h2": "ok", "h3": "ok", "h4": "ok"}
+    # sensor noise 0.006 mm averaged over 4 samples: a few thousandths of a degree
+    assert rec["theta_deg"] == pytest.approx(3.0, abs=0.03)
+    assert rec["theta1_deg"] == pytest.approx(np.rad2deg(np.arctan(np.tan(np.deg2rad(3.0)) * np.cos(np.deg2rad(30.0)))), abs=0.03)
+
+
+def test_normal_needs_four_urls(capsys):
+    code, _, err = run(capsys, "normal", "--url", "socket://127.0.0.1:1")
+    assert code == 2 and "four times" in err

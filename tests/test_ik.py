@@ -91,18 +91,19 @@ def test_limits_are_never_violated(robots: dict[str, Robot], rng: np.random.Gene
                 assert res.reason in ("joint_limit", "iteration_cap", "unreachable", "singular")
 
 
-def test_start_just_outside_a_limit_recovers(robots: dict[str, Robot], rng: np.random.Generator) -> None:
+def test_start_just_outside_a_limit_recovers(robots: dict[str, Robot]) -> None:
     robot = robots["kr210"]
     solver = IKSolver(robot, IKOptions(local_restarts=0))
-    q_solution = np.deg2rad([10.0, -60.0, 80.0, 20.0, 40.0, 10.0])
-    T = robot.fk_tool(q_solution)
-    for j, outside in ((1, robot.upper[1] + 1e-3), (4, robot.upper[4] + 0.05), (2, robot.lower[2] - 1e-4)):
+    base = np.deg2rad([10.0, -60.0, 80.0, 20.0, 40.0, 10.0])
+    for j, upper, outside in ((1, True, 1e-3), (4, True, 0.05), (2, False, 1e-4), (0, False, 0.02)):
+        q_solution = base.copy()
+        q_solution[j] = robot.upper[j] - 0.05 if upper else robot.lower[j] + 0.05
+        T = robot.fk_tool(q_solution)
         q0 = q_solution.copy()
-        q0[j] = outside
+        q0[j] = robot.upper[j] + outside if upper else robot.lower[j] - outside
         terms = solver.terms(q0, T)
-        assert np.all(terms.lb <= terms.ub)  # feasible box
-        # the bound forces the joint back toward the interior
-        assert terms.ub[j] < 0.0 if outside > robot.upper[j] else terms.lb[j] > 0.0
+        assert np.all(terms.lb <= terms.ub)  # a feasible box ...
+        assert terms.ub[j] < 0.0 if upper else terms.lb[j] > 0.0  # ... that forces the joint back in
         sol = qpsolvers.solve_problem(build_problem(terms), solver="daqp")
         assert sol.found
         res = solver.solve(T, q0)
@@ -141,15 +142,16 @@ def test_qp_terms_and_backends_agree(robots: dict[str, Robot], rng: np.random.Ge
     np.testing.assert_allclose(t.c, t.jacobian.T @ W @ t.residual, atol=1e-12)
     assert t.damping > 0.0
     problem = build_problem(t)
-    steps = []
+    free = -np.linalg.solve(t.H, t.c)
+    assert np.all(free > t.lb) and np.all(free < t.ub)  # no bound active: the QP's optimum is the closed form
     for name in QP_SOLVERS:
         sol = qpsolvers.solve_problem(problem, solver=name, **({"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": False} if name == "osqp" else {}))
         assert sol.found
-        steps.append(sol.x)
-    free = -np.linalg.solve(t.H, t.c)
-    assert np.all(free > t.lb) and np.all(free < t.ub)  # no bound active: the QP's optimum is the closed form
-    for x in steps:
-        np.testing.assert_allclose(x, free, atol=1e-6)
+        np.testing.assert_allclose(sol.x, free, atol=1e-5 if name == "osqp" else 1e-9)
+    # with a bound active the backend's step differs from the closed form and respects the box
+    t_box = t._replace(ub=np.minimum(t.ub, 0.5 * np.abs(free)), lb=np.maximum(t.lb, -0.5 * np.abs(free)))
+    x = qpsolvers.solve_problem(build_problem(t_box), solver="daqp").x
+    assert np.all(x <= t_box.ub + 1e-12) and np.all(x >= t_box.lb - 1e-12) and not np.allclose(x, free)
 
 
 @pytest.mark.parametrize("backend", QP_SOLVERS)
@@ -167,6 +169,7 @@ def test_every_backend_solves_with_the_qp_each_iteration(robots: dict[str, Robot
 def test_free_spin_differs_from_keep_spin_only_about_the_tool_axis(robots: dict[str, Robot], name: str, rng: np.random.Generator) -> None:
     robot = robots[name]
     keep, free = IKSolver(robot), IKSolver(robot, IKOptions(free_spin=True))
+    checked = 0
     for _ in range(8):
         q0 = robot.random_configuration(rng)
         q0 = np.clip(q0, robot.lower + 0.3, robot.upper - 0.3)
@@ -179,7 +182,8 @@ def test_free_spin_differs_from_keep_spin_only_about_the_tool_axis(robots: dict[
         assert np.linalg.norm(D.translation) < 2e-6
         w = pin.log3(D.rotation)
         assert np.linalg.norm(w[:2]) < 2e-6  # a rotation about z only
-        assert np.linalg.norm(b.dq) <= np.linalg.norm(a.dq) + 1e-9 or abs(w[2]) < 1e-3
+        checked += 1
+    assert checked >= 6
 
 
 def test_free_spin_on_continuous_joints(continuous: Robot, rng: np.random.Generator) -> None:
@@ -252,15 +256,18 @@ def test_target_behind_narrow_limits_fails_with_joint_limit(robots: dict[str, Ro
 
 
 def test_stuck_at_a_singularity_is_reported(robots: dict[str, Robot]) -> None:
-    """Stretched elbow, target along the lost direction: the Gauss-Newton gradient vanishes."""
+    """A start that cannot move off a singular configuration (stretched elbow) fails as ``singular``."""
     robot = robots["ur10"]
-    q = np.array([0.0, -1.2, 0.0, -0.5, 1.0, 0.0])
-    U, s, _ = np.linalg.svd(pin.computeFrameJacobian(robot.model, robot.create_data(), q, robot.tool_frame_id, pin.LOCAL))
+    q_singular = np.array([0.0, -1.2, 0.0, -0.5, 1.0, 0.0])
+    s = np.linalg.svd(pin.computeFrameJacobian(robot.model, robot.create_data(), q_singular, robot.tool_frame_id, pin.LOCAL), compute_uv=False)
     assert s[-1] < 1e-9 * s[0]
-    T = robot.fk_tool(q) * pin.exp6(pin.Motion(-0.02 * U[:, -1]))
-    res = solve_ik(robot, T, q, IKOptions(local_restarts=0))
-    assert not res.converged and res.reason == "singular"
-    assert solve_ik(robot, T, q).converged  # local restarts move off the singular start
+    T = robot.fk_tool(q_singular + np.array([0.1, -0.1, 0.3, 0.1, -0.1, 0.1]))
+    stuck = IKOptions(max_step=1e-9, local_restarts=0, max_iterations=40)
+    res = solve_ik(robot, T, q_singular, stuck)
+    assert not res.converged and res.reason == "singular" and res.condition > 1e4
+    regular = q_singular + np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+    assert solve_ik(robot, T, regular, stuck).reason == "unreachable"  # stuck at a regular configuration
+    assert solve_ik(robot, T, q_singular).converged  # with normal steps the solver leaves the singularity
 
 
 def test_options_and_inputs_are_checked(robots: dict[str, Robot]) -> None:

@@ -61,10 +61,12 @@ class BrowserError(DrillNormalError):
 
     Attributes:
         command: the command line run (empty when no browser was found).
+        timed_out: whether the run was killed for taking too long.
     """
 
-    def __init__(self, message: str, command: Sequence[str] = ()) -> None:
+    def __init__(self, message: str, command: Sequence[str] = (), timed_out: bool = False) -> None:
         self.command = list(command)
+        self.timed_out = timed_out
         super().__init__(message)
 
 
@@ -160,13 +162,16 @@ def render_png(
     *,
     browser: str | None = None,
     budget_ms: int = 5000,
-    timeout: float = 120.0,
+    timeout: float = 45.0,
+    attempts: int = 2,
 ) -> Path:
     """Screenshot of a page by headless Chromium: ``size`` = (width, height) [px].
 
     ``budget_ms`` is Chromium's virtual-time budget: the page's scripts, its ``data:`` fetches
     and WebGL frames run until the budget is spent (or nothing is pending), then the shot is
-    taken. Each run uses a fresh profile directory, removed afterwards.
+    taken. Chromium now and then hangs under a virtual-time budget (a known headless issue): a
+    run that exceeds ``timeout`` [s] is killed and retried, up to ``attempts`` runs. Each run uses
+    a fresh profile directory, removed afterwards.
     """
     width, height = (int(v) for v in size)
     if width < 16 or height < 16:
@@ -176,6 +181,17 @@ def render_png(
         raise InputError("page not found", path=str(page))
     out = Path(png_path).resolve()
     exe = browser or find_chromium()
+    for attempt in range(1, max(1, attempts) + 1):
+        try:
+            return _screenshot(exe, page, out, width, height, budget_ms, timeout)
+        except BrowserError as exc:
+            if not exc.timed_out or attempt >= attempts:
+                raise
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _screenshot(exe: str, page: Path, out: Path, width: int, height: int, budget_ms: int, timeout: float) -> Path:
+    """One headless Chromium run writing ``out``."""
     with tempfile.TemporaryDirectory(prefix="drillnormal-chromium-") as profile:
         cmd = [
             exe,
@@ -188,13 +204,16 @@ def render_png(
         ]
         if out.exists():
             out.unlink()
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+        try:
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+        except OSError as exc:
+            raise BrowserError(f"cannot run {exe}: {exc.strerror}", cmd) from None
         try:
             _, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-            raise BrowserError(f"Chromium did not finish within {timeout:g} s", cmd) from None
+            raise BrowserError(f"Chromium did not finish within {timeout:g} s", cmd, timed_out=True) from None
         finally:
             if proc.poll() is None:  # pragma: no cover - e.g. KeyboardInterrupt
                 os.killpg(proc.pid, signal.SIGKILL)

@@ -81,8 +81,10 @@ class BenchSettings:
     paper_plan: str = "paper"
     full_plan: str = "pm-tilts-two-heights"
     repeats: int = 5
-    trials: int = 20  #: virtual heads (each with its own errors, calibrations and table runs)
+    trials: int = 40  #: virtual heads (each with its own errors, calibrations and table runs)
     cylinder_radius: float | None = None  #: stage 2 on a convex cylinder of this radius [m]
+    study_heads: int = 6  #: virtual heads of the plan comparison and error vs tilt (budget: 2/3 of it)
+    study_eval: int = 1000  #: random planes per head and case in the studies (x4 for the floor studies)
 
     def errors(self, rng: np.random.Generator) -> InstallationErrors:
         return InstallationErrors.random(rng, self.angle_error, self.spacing_error, self.out_of_plane, self.disk, self.origin_sd)
@@ -495,9 +497,9 @@ def run_accuracy(settings: BenchSettings | None = None, seed: int | None = 1, st
         return report
     return replace(
         report,
-        error_vs_tilt=_error_vs_tilt(heads[:6], settings, rng, _D(np.arange(0.0, 20.1, 2.0)), 300),
-        plans=compare_plans(settings, rng),
-        budget=error_budget(settings, rng),
-        height=floor_vs_height(settings, rng),
-        averaging=floor_vs_samples(settings, rng),
+        error_vs_tilt=_error_vs_tilt(heads[: settings.study_heads], settings, rng, _D(np.arange(0.0, 20.1, 2.0)), max(settings.study_eval // 3, 50)),
+        plans=compare_plans(settings, rng, n_heads=settings.study_heads, n_eval=settings.study_eval),
+        budget=error_budget(settings, rng, n_heads=max(1, 2 * settings.study_heads // 3), n_eval=settings.study_eval),
+        height=floor_vs_height(settings, rng, n=4 * settings.study_eval),
+        averaging=floor_vs_samples(settings, rng, n=4 * settings.study_eval),
     )
