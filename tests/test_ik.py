@@ -12,6 +12,7 @@ import qpsolvers
 
 from drillnormal.errors import InputError
 from drillnormal.ik import QP_SOLVERS, IKOptions, IKSolver, build_problem, reach_bound, solve_ik
+from drillnormal.ik_qp import solve_qp_step
 from drillnormal.posture import target_pose
 from drillnormal.robots import Robot, example_robot_data_share, load_cell, load_robot
 
@@ -118,7 +119,7 @@ def test_qp_jacobian_matches_finite_differences(robots: dict[str, Robot], contin
         T_target = robot.fk_tool(pin.integrate(robot.model, q, rng.uniform(-0.2, 0.2, robot.nv)))
         terms = solver.terms(q, T_target)
 
-        def residual(qq: np.ndarray) -> np.ndarray:
+        def residual(qq: np.ndarray, robot: Robot = robot, T_target: pin.SE3 = T_target) -> np.ndarray:
             return pin.log6(T_target.actInv(robot.fk_tool(qq))).vector
 
         np.testing.assert_allclose(terms.residual, residual(q), atol=1e-14)
@@ -144,10 +145,9 @@ def test_qp_terms_and_backends_agree(robots: dict[str, Robot], rng: np.random.Ge
     problem = build_problem(t)
     free = -np.linalg.solve(t.H, t.c)
     assert np.all(free > t.lb) and np.all(free < t.ub)  # no bound active: the QP's optimum is the closed form
-    for name in QP_SOLVERS:
-        sol = qpsolvers.solve_problem(problem, solver=name, **({"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": False} if name == "osqp" else {}))
-        assert sol.found
-        np.testing.assert_allclose(sol.x, free, atol=1e-5 if name == "osqp" else 1e-9)
+    np.testing.assert_allclose(qpsolvers.solve_problem(problem, solver="daqp").x, free, atol=1e-10)
+    for name in QP_SOLVERS:  # with the settings the solver uses (OSQP: tight eps)
+        np.testing.assert_allclose(solve_qp_step(t.H, t.c, t.lb, t.ub, name), free, atol=1e-7)
     # with a bound active the backend's step differs from the closed form and respects the box
     t_box = t._replace(ub=np.minimum(t.ub, 0.5 * np.abs(free)), lb=np.maximum(t.lb, -0.5 * np.abs(free)))
     x = qpsolvers.solve_problem(build_problem(t_box), solver="daqp").x

@@ -188,3 +188,22 @@ def test_visual_and_collision_models_load() -> None:
     kr = load_cell("kr210")
     colours = {tuple(np.round(g.meshColor, 2)) for g in kr.visual_model.geometryObjects}
     assert len(colours) >= 2  # primitive geometry with colours for a viewer
+
+
+def test_every_cell_loads_from_another_folder(tmp_path: Path) -> None:
+    """The bundled data ships inside the package: cells load wherever the process runs."""
+    import subprocess
+    import sys
+
+    code = (
+        "from drillnormal.robots import cell_names, load_cell\n"
+        "names = cell_names()\n"
+        "assert set(names) >= {'ur10', 'kr210', 'kr210_track'}, names\n"
+        "for n in names:\n"
+        "    r = load_cell(n)\n"
+        "    assert r.visual_model.ngeoms > 0\n"
+        "    print(n, r.nq)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "ur10 6" in proc.stdout and "kr210_track 7" in proc.stdout

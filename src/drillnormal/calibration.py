@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 from scipy.optimize import least_squares
+from threadpoolctl import threadpool_limits
 
 from .errors import CalibrationError, InputError, NotIdentifiable
 from .head import PaperParameters, SensorHead, nominal_paper_head
@@ -46,6 +47,7 @@ __all__ = ["CalibrationData", "CalibrationResult", "block_normal", "block_plane"
 _PAIRS = ((0, 1), (2, 3))
 _OUTLIER_SIGMAS = 6.0
 _MAX_CONDITION_FULL = 1e4  # two-height plans give ~3e2..1e3, single-height ones ~1e6
+_WEAK_CONDITION_FULL = 1.5e3  # above this, heights that barely vary: say so in the notes
 
 
 def block_normal(block: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
@@ -249,6 +251,28 @@ def _stats(model: _Model, sol, m_eff: int) -> tuple[np.ndarray, np.ndarray, floa
     return stderr, np.nan_to_num(corr), cond, tuple(unident)
 
 
+def _refuse_unidentifiable(method: str, cond: float, unident: tuple[str, ...]) -> None:
+    """Raise :class:`NotIdentifiable` for rank-deficient or (full method) ill-conditioned data."""
+    if method == "full" and not unident and cond > _MAX_CONDITION_FULL:
+        raise NotIdentifiable(
+            f"the data determine the beams poorly (condition number {cond:.3g} > {_MAX_CONDITION_FULL:g}): "
+            "the zero points along their beams and the beam directions cannot be told apart",
+            parameters=["beam*.o* along the beams", "beam*.tilt*"],
+            missing=["each block measured at two or more flange heights a few mm apart (all rows now look like one height)"],
+        )
+    if unident:
+        raise NotIdentifiable(
+            f"the data leave {len(unident)} parameter combination(s) unidentifiable: {'; '.join(unident)}",
+            parameters=list(unident),
+            missing=["blocks at more tilts and azimuths, and at two flange heights"],
+        )
+
+
+def _m_eff(valid: np.ndarray, groups: Sequence[Sequence[int]]) -> int:
+    """Independent residuals: per row and group, the readings less the one fitted offset."""
+    return int(sum((np.sum(valid[:, list(g)], axis=1) - 1).clip(min=0).sum() for g in groups))
+
+
 def _fit(model: _Model, normals: np.ndarray, h: np.ndarray, valid: np.ndarray, x0: np.ndarray, scale: float, robust: bool):
     def fun(x: np.ndarray) -> np.ndarray:
         return _projected_residuals(model.head(x), normals, h, valid, model.groups)[valid]
@@ -290,6 +314,12 @@ def calibrate(data: CalibrationData, method: str = "paper", start: SensorHead | 
     Raises:
         NotIdentifiable: the data cannot determine the parameters (names what to add).
     """
+    # the fits' small SVDs run 5-15x slower with BLAS threads fighting over 2 busy cores
+    with threadpool_limits(1, "blas"):
+        return _calibrate(data, method, start, reject_outliers)
+
+
+def _calibrate(data: CalibrationData, method: str, start: SensorHead | None, reject_outliers: bool) -> CalibrationResult:
     if method not in ("paper", "full"):
         raise InputError(f"unknown calibration method {method!r}; use 'paper' or 'full'", column="method", value=method)
     start = start if start is not None else nominal_paper_head()
@@ -307,8 +337,12 @@ def calibrate(data: CalibrationData, method: str = "paper", start: SensorHead | 
     sigma = max(start.sensor.accuracy, 1e-7)
 
     inlier = np.ones(len(data.h), dtype=bool)
-    # a plain fit first: a robust loss far from the solution would see every row as an outlier
-    x = _fit(model, normals, data.h, valid, model.x0, 3.0 * sigma, robust=False).x
+    # a plain fit first: a robust loss far from the solution would see every row as an outlier;
+    # data that cannot identify the head are refused here, before the robust loop
+    first = _fit(model, normals, data.h, valid, model.x0, 3.0 * sigma, robust=False)
+    _, _, cond0, unident0 = _stats(model, first, _m_eff(valid, model.groups))
+    _refuse_unidentifiable(method, cond0, unident0)
+    x = first.x
     rejected: list[int] = []
     rejected_r: list[float] = []
     if reject_outliers:
@@ -326,25 +360,17 @@ def calibrate(data: CalibrationData, method: str = "paper", start: SensorHead | 
     used = data.subset(inlier)
     _check_identifiable(used, valid[inlier], method)
     sol = _fit(model, normals[inlier], used.h, valid[inlier], x, 3.0 * sigma, robust=False)
-    m_eff = int(sum(np.sum(valid[inlier][:, list(g)], axis=1).clip(min=1).sum() - inlier.sum() for g in model.groups))
-    stderr, corr, cond, unident = _stats(model, sol, m_eff)
-    if method == "full" and not unident and cond > _MAX_CONDITION_FULL:
-        raise NotIdentifiable(
-            f"the data determine the beams poorly (condition number {cond:.3g} > {_MAX_CONDITION_FULL:g}): "
-            "the zero points along their beams and the beam directions cannot be told apart",
-            parameters=["beam*.o* along the beams", "beam*.tilt*"],
-            missing=["each block measured at two or more flange heights a few mm apart (all rows now look like one height)"],
-        )
-    if unident:
-        raise NotIdentifiable(
-            f"the data leave {len(unident)} parameter combination(s) unidentifiable: {'; '.join(unident)}",
-            parameters=list(unident),
-            missing=["blocks at more tilts and azimuths, and at two flange heights"],
-        )
+    stderr, corr, cond, unident = _stats(model, sol, _m_eff(valid[inlier], model.groups))
+    _refuse_unidentifiable(method, cond, unident)
     head = model.head(sol.x)
     if method == "paper":
         head = _pair_height(model, sol.x, normals[inlier], used.h, valid[inlier])
     notes = []
+    if method == "full" and cond > _WEAK_CONDITION_FULL:
+        notes.append(
+            f"the beams are weakly determined (condition number {cond:.3g}): the block heights barely vary; "
+            "measure each block at two flange heights a few mm apart"
+        )
     if method == "paper":
         for a, l_name in ((0, 4), (1, 4), (2, 5), (3, 5)):
             rho = corr[a, l_name]
@@ -356,7 +382,7 @@ def calibrate(data: CalibrationData, method: str = "paper", start: SensorHead | 
     zero = used.block == 0.0
     verification: dict[str, float] = {"n": float(np.sum(zero))}
     if np.any(zero):
-        est = estimate_normal(head, used.h[zero])
+        est = estimate_normal(head, used.h[zero], method="paper" if method == "paper" else "plane")
         verification["mean_theta"] = float(np.nanmean(est.theta))
         verification["max_theta"] = float(np.nanmax(est.theta))
     return CalibrationResult(

@@ -145,8 +145,8 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
-def _reaim(T_base_tool: pin.SE3, T_target: pin.SE3) -> pin.SE3:
-    """Target with the tip and axis of ``T_target`` and the spin of ``T_base_tool``."""
+def _reaim(T_base_tool: pin.SE3, T_target: pin.SE3) -> tuple[pin.SE3, float]:
+    """Target with the tip and axis of ``T_target`` and the spin of ``T_base_tool``; angle between the axes [rad]."""
     z = T_base_tool.rotation[:, 2]
     zt = T_target.rotation[:, 2]
     axis = _cross(z, zt)
@@ -156,7 +156,7 @@ def _reaim(T_base_tool: pin.SE3, T_target: pin.SE3) -> pin.SE3:
         R = T_base_tool.rotation if angle < 1.0 else T_target.rotation
     else:
         R = pin.exp3(axis * (angle / s)) @ T_base_tool.rotation
-    return pin.SE3(R, T_target.translation)
+    return pin.SE3(R, T_target.translation), angle
 
 
 class DifferentialIK:
@@ -175,6 +175,8 @@ class DifferentialIK:
         self.sqrt_w = np.sqrt(w)
         self.unit_weights = bool(np.all(w == 1.0))
         self.task_rows = np.flatnonzero(w > 0.0)
+        self._select = self.task_rows if np.all((w == 0.0) | (w == 1.0)) and not self.unit_weights else None
+        self._axis_error = 0.0
         nv = robot.nv
         self.redundant = nv > self.task_rows.size
         bounded_joints = [j for j, kind in zip(range(1, self.model.njoints), robot.joint_kinds) if kind != "continuous"]
@@ -197,14 +199,19 @@ class DifferentialIK:
         pin.computeJointJacobians(model, data, q)
         self.T = pin.updateFramePlacement(model, data, self.frame_id)
         J = pin.getFrameJacobian(model, data, self.frame_id, pin.ReferenceFrame.LOCAL)
-        self.T_goal = _reaim(self.T, T_target) if self.options.free_spin else T_target
+        if self.options.free_spin:
+            self.T_goal, self._axis_error = _reaim(self.T, T_target)
+        else:
+            self.T_goal = T_target
         E = self.T_goal.actInv(self.T)
         return pin.log6(E).vector, pin.Jlog6(E) @ J, J
 
     def weigh(self, r: np.ndarray, Jr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Weighted task ``A`` = W^1/2 Jr (6, nv) and residual ``b`` = W^1/2 r (6,)."""
+        """Weighted task ``A`` = W^1/2 Jr and residual ``b`` = W^1/2 r (rows of zero weight may be left out)."""
         if self.unit_weights:
             return Jr, r
+        if self._select is not None:  # weights 0 / 1: keep the weighted rows only
+            return Jr[self._select], r[self._select]
         return self.sqrt_w[:, None] * Jr, self.sqrt_w * r
 
     def errors(self, r: np.ndarray) -> tuple[float, float]:
@@ -214,7 +221,7 @@ class DifferentialIK:
         """
         dp = self.T.translation - self.T_goal.translation
         if self.options.free_spin:
-            return math.sqrt(dp @ dp), rotation_error(self.T.rotation, self.T_goal.rotation, True)
+            return math.sqrt(dp @ dp), self._axis_error
         w = r[3:]
         return math.sqrt(dp @ dp), math.sqrt(w @ w)
 
@@ -253,7 +260,7 @@ class DifferentialIK:
 
     def nullspace_projector(self, A: np.ndarray) -> np.ndarray:
         """:math:`N = I - A_t^T (A_t A_t^T + \\epsilon I)^{-1} A_t` over the weighted task rows."""
-        At = A[self.task_rows]
+        At = A if A.shape[0] == self.task_rows.size else A[self.task_rows]
         G = At @ At.T
         G.flat[:: G.shape[0] + 1] += 1e-10
         return self.eye - At.T @ np.linalg.solve(G, At)
@@ -286,7 +293,31 @@ def solve_qp_step(H: np.ndarray, c: np.ndarray, lb: np.ndarray, ub: np.ndarray, 
         return None
     if not solution.found or solution.x is None or not np.all(np.isfinite(solution.x)):
         return None
-    return np.asarray(solution.x, dtype=float)
+    x = np.asarray(solution.x, dtype=float)
+    return x if solver == "daqp" else _refine(H, c, lb, ub, x)
+
+
+def _refine(H: np.ndarray, c: np.ndarray, lb: np.ndarray, ub: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Exact solution on the active set an iterative backend found (ADMM / proximal solvers stop at eps).
+
+    With the bounds that ``x`` touches held fixed, the free coordinates solve
+    :math:`H_{ff} x_f = -(c_f + H_{fa} x_a)`; kept if they stay within their bounds.
+    """
+    tol = 1e-9 * (1.0 + np.abs(x))
+    at_lo, at_hi = x <= lb + tol, x >= ub - tol
+    fixed = at_lo | at_hi
+    free = ~fixed
+    if not free.any():
+        return np.minimum(np.maximum(x, lb), ub)
+    y = np.where(at_lo, lb, np.where(at_hi, ub, x))
+    rhs = -(c[free] + H[np.ix_(free, fixed)] @ y[fixed])
+    try:
+        y[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+    except np.linalg.LinAlgError:  # pragma: no cover
+        return x
+    if np.all(y >= lb - 1e-12) and np.all(y <= ub + 1e-12):
+        return y
+    return x
 
 
 def rotation_error(R: np.ndarray, R_target: np.ndarray, free_spin: bool) -> float:

@@ -4,9 +4,10 @@ Meshes (UR10 from example-robot-data) can be sent two ways:
 
 - ``meshes="triangles"`` (default): the triangles Pinocchio already loaded (coal BVH models) go
   as binary vertex/index arrays; the colour is the URDF's or the one asked for, and a UR10 page
-  is about 3 MB.
+  is about 4 MB.
 - ``meshes="files"``: the original mesh files (Collada text for the UR10) go as they are, with
-  their own materials; a UR10 page is about 13 MB.
+  their own materials (meshcat's viewer ignores a colour asked for Collada files); a UR10 page
+  is about 13 MB.
 
 Primitive geometry (the KUKA cells' URDFs) is the same either way.
 """

@@ -67,7 +67,13 @@ class SceneInfo:
     notes: tuple[str, ...]
 
 
-def tool_camera(T_base_tool: pin.SE3, distance: float = 0.45, azimuth: float = np.deg2rad(-55.0), elevation: float = np.deg2rad(30.0), fov: float = np.deg2rad(40.0)) -> Camera:
+def tool_camera(
+    T_base_tool: pin.SE3,
+    distance: float = 0.45,
+    azimuth: float = np.deg2rad(-55.0),
+    elevation: float = np.deg2rad(30.0),
+    fov: float = np.deg2rad(40.0),
+) -> Camera:
     """A close-up of the head: looks at a point 40 mm behind the tip, from ``azimuth`` about the
     tool z axis (0 = from +x tool) and ``elevation`` toward the tool's back (-z) [rad]."""
     R = T_base_tool.rotation
@@ -110,6 +116,7 @@ def build_scene(
     readings: np.ndarray | None = None,
     shape: CylinderShape | SphereShape | None = None,
     q_corrected: np.ndarray | None = None,
+    T_base_corrected: pin.SE3 | None = None,
     correct: bool = True,
     targets: Sequence[DrillTarget] = (),
     palette: Palette | None = None,
@@ -132,6 +139,8 @@ def build_scene(
         shape: curved-panel model for the normal (see :func:`~drillnormal.normal.estimate_normal`).
         q_corrected: joints after the correction; solved by IK from ``q`` when ``None`` and
             ``correct`` is true.
+        T_base_corrected: the corrected tool pose (e.g. from a program correction); default:
+            :func:`~drillnormal.posture.target_pose` of the measured normal, tip fixed.
         targets: drill targets of a program, drawn coloured by status.
         palette: colours (default :class:`Palette`).
         camera: ``"tool"`` (close-up), ``"cell"`` (whole arm), a :class:`Camera`, or ``None``.
@@ -178,10 +187,14 @@ def build_scene(
             normal = T.rotation @ n_tool
             draw_normal(viewer["normal"], point, normal, palette)
             T_after = target_pose(T, n_tool).T_base_tool
-            nodes += ["normal", "tool_axis/after"]
-            draw_tool_axis(viewer["tool_axis/after"], T_after, palette.tool_after)
+            nodes.append("normal")
         else:
             notes.append(f"no normal: {estimate.status[0]}")
+    if T_base_corrected is not None:
+        T_after = pin.SE3(T_base_corrected)
+    if T_after is not None:
+        draw_tool_axis(viewer["tool_axis/after"], T_after, palette.tool_after)
+        nodes.append("tool_axis/after")
     draw_tool_axis(viewer["tool_axis/before"], T, palette.tool_before)
     nodes.append("tool_axis/before")
 

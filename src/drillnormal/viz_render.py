@@ -23,10 +23,13 @@ import numpy as np
 
 from .errors import DrillNormalError, InputError
 from .head import SensorHead
+from .program.correct import CorrectionRun
+from .program.export import write_text_atomic
 from .robots import Robot
 from .surfaces import Surface
 from .viz_build import SceneInfo, build_scene
 from .viz_geometry import Palette
+from .viz_program import build_program_scene
 from .viz_scene import DrillTarget
 from .viz_viewer import offline_viewer
 
@@ -37,6 +40,7 @@ __all__ = [
     "legend_html",
     "render_png",
     "scene_page",
+    "write_program_html",
     "write_scene_html",
 ]
 
@@ -70,12 +74,14 @@ class BrowserError(DrillNormalError):
         super().__init__(message)
 
 
-def legend_html(palette: Palette, title: str = "", notes: Sequence[str] = ()) -> str:
-    """A small fixed legend (bottom left) naming the scene's colours."""
+def legend_html(palette: Palette, title: str = "", notes: Sequence[str] = (), targets: bool = True) -> str:
+    """A small fixed legend (bottom left) naming the scene's colours (``targets``: with the
+    drill-target colours)."""
 
     def swatch(rgb: tuple[float, float, float], label: str) -> str:
         r, g, b = (int(round(255 * c)) for c in rgb)
-        return f'<div><span style="display:inline-block;width:12px;height:12px;margin-right:6px;background:rgb({r},{g},{b})"></span>{html.escape(label)}</div>'
+        box = f"display:inline-block;width:12px;height:12px;margin-right:6px;background:rgb({r},{g},{b})"
+        return f'<div><span style="{box}"></span>{html.escape(label)}</div>'
 
     rows = [
         swatch(palette.beam_ok, "beam / spot: ok"),
@@ -84,14 +90,18 @@ def legend_html(palette: Palette, title: str = "", notes: Sequence[str] = ()) ->
         swatch(palette.normal, "measured normal"),
         swatch(palette.tool_before, "tool axis before"),
         swatch(palette.tool_after, "tool axis after"),
-        swatch(palette.target_ok, "target ok"),
-        swatch(palette.target_failed, "target failed"),
     ]
+    if targets:
+        rows += [
+            swatch(palette.target_ok, "target ok"),
+            swatch(palette.target_warning, "target: no normal / refused"),
+            swatch(palette.target_failed, "target: IK failed"),
+        ]
     head = f"<div style='font-weight:bold'>{html.escape(title)}</div>" if title else ""
     extra = "".join(f"<div>{html.escape(n)}</div>" for n in notes)
     return (
         '<div id="drillnormal-legend" style="position:fixed;left:8px;bottom:8px;padding:6px 8px;'
-        "background:rgba(255,255,255,0.85);font:12px sans-serif;color:#111;border-radius:4px\">"
+        'background:rgba(255,255,255,0.85);font:12px sans-serif;color:#111;border-radius:4px">'
         f"{head}{''.join(rows)}{extra}</div>"
     )
 
@@ -134,8 +144,38 @@ def write_scene_html(
     palette = palette or Palette()
     viewer = offline_viewer()
     info = build_scene(viewer, robot, q, head=head, surface_base=surface_in_base, readings=readings, targets=targets, palette=palette, **options)
-    text = legend_html(palette, robot.name if title is None else title, info.notes) if legend else ""
-    Path(path).write_text(scene_page(viewer, text), encoding="utf-8")
+    text = legend_html(palette, robot.name if title is None else title, info.notes, bool(targets)) if legend else ""
+    write_text_atomic(path, scene_page(viewer, text))
+    return info
+
+
+def write_program_html(
+    path: str | os.PathLike[str],
+    robot: Robot,
+    run: CorrectionRun,
+    h: np.ndarray,
+    *,
+    head: SensorHead | None = None,
+    focus: int | str | None = None,
+    palette: Palette | None = None,
+    legend: bool = True,
+    title: str | None = None,
+    **options: Any,
+) -> SceneInfo:
+    """The page of a corrected program (:func:`~drillnormal.viz_program.build_program_scene`):
+    every target by status, one target (``focus``) in full with its correction animated.
+
+    Args:
+        path: the HTML file to write.
+        robot, run, h, head, focus: as for ``build_program_scene`` (``h``: readings ``(N, 4)`` [m]).
+        palette, legend, title: as for :func:`write_scene_html`.
+        **options: more ``build_scene`` keywords.
+    """
+    palette = palette or Palette()
+    viewer = offline_viewer()
+    info, k = build_program_scene(viewer, robot, run, h, head=head, focus=focus, palette=palette, **options)
+    name = f"{robot.name}: target {run.targets[k].id} of {len(run.targets)}" if title is None else title
+    write_text_atomic(path, scene_page(viewer, legend_html(palette, name, info.notes) if legend else ""))
     return info
 
 

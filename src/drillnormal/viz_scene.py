@@ -13,7 +13,7 @@ Node layout under the viewer (paths relative to it; base-frame coordinates, metr
   point where the tool axis meets the measured surface.
 - ``tool_axis/before`` and ``tool_axis/after``: the drilling direction (+z tool) from the tip
   before and after the correction.
-- ``targets/<id>``: drill targets (``marker``, ``before``, ``after``).
+- ``targets/<id>``: drill targets (``marker``, ``surface``, ``before``, ``after``).
 
 Beam status: ``ok`` (a reading in range), ``out_of_range`` (the beam meets the surface, or
 reads, outside the sensor's range; drawn to that point) and ``missing`` (no reading and no
@@ -38,6 +38,7 @@ from .viz_geometry import Palette, hex_color, panel_mesh, placement_along, set_a
 __all__ = [
     "BEAM_STATUSES",
     "BeamView",
+    "WARNING_STATUSES",
     "DrillTarget",
     "beam_views",
     "draw_head",
@@ -115,6 +116,8 @@ class DrillTarget:
         T_base_corrected: the corrected pose, if any.
         q: the corrected joint values (nq,), if any.
         reason: why it failed (free text).
+        q_nominal: joint values of the nominal pose, if any.
+        normal_base: the measured outward normal in the base frame, if any.
     """
 
     id: str
@@ -123,14 +126,21 @@ class DrillTarget:
     T_base_corrected: pin.SE3 | None = None
     q: np.ndarray | None = None
     reason: str = ""
+    q_nominal: np.ndarray | None = None
+    normal_base: np.ndarray | None = None
+
+
+#: statuses drawn in the warning colour: the measurement, not the arm, stopped the correction
+WARNING_STATUSES = ("no_normal", "refused", "three_beam", "warning")
 
 
 def target_color(status: str, palette: Palette) -> tuple[float, float, float]:
-    """``ok`` -> ok colour; ``three_beam``/``warning``... -> warning; anything else -> failed."""
+    """``ok`` -> ok colour; :data:`WARNING_STATUSES` (prefixes) -> warning; anything else
+    (``unreachable``, ``joint_limit``, ``singular``, ``iteration_cap``, ...) -> failed."""
     s = status.lower()
     if s == "ok":
         return palette.target_ok
-    if s.startswith(("three_beam", "warn", "ok")):
+    if s.startswith(WARNING_STATUSES):
         return palette.target_warning
     return palette.target_failed
 
@@ -175,7 +185,9 @@ def draw_measurement(node: meshcat.Visualizer, beams: Sequence[BeamView], T_base
             set_sphere(node[f"spots/P{b.index}"], b.end_tool, SPOT_RADIUS, rgb)
 
 
-def draw_panel(node: meshcat.Visualizer, surface_base: Surface, center: np.ndarray, normal: np.ndarray, half_size: float, palette: Palette, opacity: float = 0.6) -> None:
+def draw_panel(
+    node: meshcat.Visualizer, surface_base: Surface, center: np.ndarray, normal: np.ndarray, half_size: float, palette: Palette, opacity: float = 0.6
+) -> None:
     """A translucent patch of the surface (base frame) around ``center``, ``2 half_size`` wide [m]."""
     vertices, faces = panel_mesh(surface_base, center, normal, half_size)
     if len(faces) == 0:
@@ -195,8 +207,9 @@ def draw_tool_axis(node: meshcat.Visualizer, T_base_tool: pin.SE3, rgb: tuple[fl
 
 
 def draw_targets(node: meshcat.Visualizer, targets: Sequence[DrillTarget], palette: Palette, axis_length: float = 0.03) -> tuple[str, ...]:
-    """Each target: a ``marker`` sphere at the nominal tip coloured by status, the nominal
-    drilling direction (``before``) and the corrected one (``after``). Returns the node names."""
+    """Each target: a ``marker`` sphere at the nominal tip coloured by status, a disc square to
+    the measured normal (``surface``), the nominal drilling direction (``before``) and the
+    corrected one (``after``). Returns the node names."""
     names: list[str] = []
     for target in targets:
         name = node_name(target.id)
@@ -204,7 +217,11 @@ def draw_targets(node: meshcat.Visualizer, targets: Sequence[DrillTarget], palet
             name += "_"
         names.append(name)
         t = node[name]
-        set_sphere(t["marker"], target.T_base_nominal.translation, 0.004, target_color(target.status, palette))
+        rgb = target_color(target.status, palette)
+        set_sphere(t["marker"], target.T_base_nominal.translation, 0.004, rgb)
+        if target.normal_base is not None and np.all(np.isfinite(target.normal_base)):
+            t["surface"].set_object(mg.Cylinder(0.0005, 0.012), mg.MeshPhongMaterial(color=hex_color(rgb), opacity=0.5, transparent=True))
+            t["surface"].set_transform(placement_along(target.T_base_nominal.translation, target.normal_base))
         set_arrow(t["before"], target.T_base_nominal.translation, target.T_base_nominal.rotation[:, 2], axis_length, palette.tool_before, 0.0006)
         if target.T_base_corrected is not None:
             T = target.T_base_corrected

@@ -83,7 +83,7 @@ class BenchSettings:
     repeats: int = 5
     trials: int = 40  #: virtual heads (each with its own errors, calibrations and table runs)
     cylinder_radius: float | None = None  #: stage 2 on a convex cylinder of this radius [m]
-    study_heads: int = 6  #: virtual heads of the plan comparison and error vs tilt (budget: 2/3 of it)
+    study_heads: int = 10  #: virtual heads of the plan comparison and error vs tilt (budget: 2/3 of it)
     study_eval: int = 1000  #: random planes per head and case in the studies (x4 for the floor studies)
 
     def errors(self, rng: np.random.Generator) -> InstallationErrors:
@@ -451,13 +451,13 @@ def floor_vs_samples(
 ) -> tuple[dict[str, Any], ...]:
     """The floor against the samples averaged per reading, sensor- and host-side averaging."""
     head = nominal_paper_head()
+    normals = random_poses(rng, n, settings.max_tilt)  # the same poses throughout: paired ratios
+    points = np.zeros((n, 3))
+    points[:, 2] = settings.standoff
     rows = []
     for k in samples:
         for mode in ("sensor", "host"):
             readout = replace(settings.readout(), samples=k, averaging=mode)
-            normals = random_poses(rng, n, settings.max_tilt)
-            points = np.zeros((n, 3))
-            points[:, 2] = settings.standoff
             f = _floor_at(head, readout, normals, points, rng)
             rows.append(
                 {

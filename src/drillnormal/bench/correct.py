@@ -4,8 +4,9 @@ The workload is a synthetic fuselage panel in front of the UR10 cell with a squa
 ``n`` drill targets; the real panel is displaced from CAD by ~2 deg and 2 mm, readings carry
 the sensors' noise and resolution. Measured in the same run:
 
-- the library path (one vectorized normal call, warm-started IK, rows, atomic CSV write), at
-  ``n / 10`` and ``n`` targets, to show the time is linear in ``n``;
+- the library path (one vectorized normal call, warm-started IK, rows, atomic CSV write), on
+  the first ``n / 10`` targets and on all ``n``, to show the time is linear in ``n`` (wall-clock
+  and process CPU time, the latter immune to other load on the machine);
 - a baseline on a subset: normals one set at a time and IK cold-started from the home
   configuration for every target.
 """
@@ -57,23 +58,29 @@ def _workload(robot: Robot, n: int, rng: np.random.Generator):
     return program, h, shape
 
 
-def _library(robot: Robot, n: int, rng: np.random.Generator, folder: Path) -> dict[str, float]:
-    program, h, shape = _workload(robot, n, rng)
-    t0 = time.perf_counter()
+def _take(program, h, shape, n: int):
+    """The first ``n`` targets of a workload."""
+    sub = type(program)(program.ids[:n], program.xyz[:n], program.abc[:n], program.extra[:n], program.extra_columns, program.path)
+    return sub, h[:n], shape.take(np.arange(n))
+
+
+def _library(robot: Robot, program, h, shape, folder: Path) -> dict[str, float]:
+    n = len(program)
+    t0, c0 = time.perf_counter(), time.process_time()
     run = correct_program(robot, robot.head, program, h, CorrectionOptions(shape=shape))
     rows = correction_rows(run, robot, program)
     write_table(folder / f"corrected_{n}.csv", correction_columns(robot, program), rows)
-    elapsed = time.perf_counter() - t0
+    elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     counts = run.counts()
-    return {"n": n, "seconds": elapsed, "per_target_ms": 1e3 * elapsed / n, "ok": counts["ok"], "ok_rate": counts["ok"] / n}
+    return {"n": n, "seconds": elapsed, "cpu_seconds": cpu, "per_target_ms": 1e3 * elapsed / n, "cpu_per_target_ms": 1e3 * cpu / n, "ok": counts["ok"], "ok_rate": counts["ok"] / n}
 
 
-def _baseline(robot: Robot, n: int, rng: np.random.Generator) -> dict[str, float]:
+def _baseline(robot: Robot, program, h, shape) -> dict[str, float]:
     from ..ik import IKSolver
     from ..normal import estimate_normal
     from ..posture import target_pose
 
-    program, h, shape = _workload(robot, n, rng)
+    n = len(program)
     solver = IKSolver(robot)
     ok = 0
     t0 = time.perf_counter()
@@ -91,19 +98,26 @@ def bench_correct(n: int = 10_000, baseline_n: int = 500, seed: int = 0, cell: s
     """Run the benchmark; returns figures (ms, s) and ratios."""
     robot = load_cell(cell)
     rng = np.random.default_rng(seed)
+    workload = _workload(robot, n, rng)
     with tempfile.TemporaryDirectory() as tmp:
-        small = _library(robot, max(n // 10, 1), rng, Path(tmp))
-        full = _library(robot, n, rng, Path(tmp))
-    base = _baseline(robot, min(baseline_n, n), rng)
+        small = _library(robot, *_take(*workload, max(n // 10, 1)), Path(tmp))
+        full = _library(robot, *workload, Path(tmp))
+    base = _baseline(robot, *_take(*workload, min(baseline_n, n)))
     return {
         "cell": cell,
         "n": n,
         "seconds": full["seconds"],
         "per_target_ms": full["per_target_ms"],
+        "cpu_per_target_ms": full["cpu_per_target_ms"],
         "ok_rate": full["ok_rate"],
         "target_seconds": 10.0 * n / 10_000,
         "meets_target": full["per_target_ms"] <= 1.0,
-        "linearity": {"n_small": small["n"], "per_target_ms_small": small["per_target_ms"], "ratio_per_target_full_to_small": full["per_target_ms"] / small["per_target_ms"]},
+        "linearity": {
+            "n_small": small["n"],
+            "per_target_ms_small": small["per_target_ms"],
+            "ratio_per_target_full_to_small": full["per_target_ms"] / small["per_target_ms"],
+            "cpu_ratio_per_target_full_to_small": full["cpu_per_target_ms"] / small["cpu_per_target_ms"],
+        },
         "baseline": {**base, "what": "normals one set at a time, IK cold-started from home for every target"},
         "speedup_vs_baseline": base["per_target_ms"] / full["per_target_ms"],
     }

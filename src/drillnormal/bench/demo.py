@@ -34,7 +34,7 @@ from .virtual import InstallationErrors, Readout, VirtualHead, simulate_blocks, 
 
 __all__ = ["DemoResult", "run_demo"]
 
-PLAN = "azimuth-sweep"  #: the calibration plan the demo runs (see docs/accuracy.md)
+PLAN = "pm-tilts-two-heights"  #: the calibration plan docs/accuracy.md recommends
 
 
 @dataclass(frozen=True)

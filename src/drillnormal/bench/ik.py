@@ -20,6 +20,7 @@ pink (``pink.solve_ik`` with DAQP) when it is importable.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
@@ -39,6 +40,7 @@ NEAR_SPREAD = 0.3  #: start offset per joint in ``near`` [rad | m]
 DRILL_TILT_MAX = np.deg2rad(5.0)  #: largest tilt correction in ``drilling`` [rad]
 DRILL_MARGIN = 0.2  #: distance of drilling starts from the limits [rad | m]
 TOLERANCE = 1e-6  #: success tolerance [m] and [rad]
+WARMUP = 20  #: cases solved once, untimed, before timing
 
 Solve = Callable[[pin.SE3, np.ndarray], tuple[np.ndarray, int]]
 
@@ -98,17 +100,34 @@ def is_success(robot: Robot, q: np.ndarray, T_target: pin.SE3, free_spin: bool =
 
 
 def run_cases(robot: Robot, cases: Sequence[IKCase], solve: Solve, free_spin: bool = False) -> dict[str, Any]:
-    """Time ``solve(T, q0) -> (q, iterations)`` on every case: success rate, median / p95 [ms], iterations."""
-    times, iterations, ok = np.empty(len(cases)), np.empty(len(cases)), 0
-    for i, case in enumerate(cases):
-        t0 = time.perf_counter()
+    """Time ``solve(T, q0) -> (q, iterations)`` on every case: success rate, median / p95 [ms], iterations.
+
+    The first :data:`WARMUP` cases are solved once untimed, the garbage collector is paused while
+    timing (as ``timeit`` does), and success is checked afterwards.
+    """
+    times, iterations, solutions = np.empty(len(cases)), np.empty(len(cases)), []
+    for case in cases[:WARMUP]:  # untimed: first calls pay for lazy initialisation and cold caches
         try:
-            q, its = solve(case.T_base_tool_target, case.q0)
-        except Exception:  # noqa: BLE001 - a baseline that throws has failed this case
-            q, its = None, 0
-        times[i] = time.perf_counter() - t0
-        iterations[i] = its
-        ok += is_success(robot, q, case.T_base_tool_target, free_spin)
+            solve(case.T_base_tool_target, case.q0)
+        except Exception:  # noqa: BLE001, S112
+            pass
+    gc.collect()
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for i, case in enumerate(cases):
+            t0 = time.perf_counter()
+            try:
+                q, its = solve(case.T_base_tool_target, case.q0)
+            except Exception:  # noqa: BLE001 - a baseline that throws has failed this case
+                q, its = None, 0
+            times[i] = time.perf_counter() - t0
+            iterations[i] = its
+            solutions.append(q)
+    finally:
+        if was_enabled:
+            gc.enable()
+    ok = sum(is_success(robot, q, case.T_base_tool_target, free_spin) for q, case in zip(solutions, cases))
     ms = times * 1e3
     return {
         "n": len(cases),

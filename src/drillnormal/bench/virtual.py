@@ -23,7 +23,7 @@ import pinocchio as pin
 
 from ..calibration import CalibrationData, block_plane
 from ..errors import InputError
-from ..head import PaperParameters, SensorHead, SensorModel
+from ..head import PaperParameters, SensorHead, SensorModel, nominal_paper_head
 from ..io.tables import write_table
 from ..surfaces import Surface
 
@@ -35,6 +35,7 @@ __all__ = [
     "Readout",
     "VirtualHead",
     "calibration_plan",
+    "centered_heights",
     "linearity_shape",
     "simulate_blocks",
     "write_blocks_csv",
@@ -260,7 +261,8 @@ class CalibrationPlan:
         name: plan name.
         tilts: block tilts [rad] (signed: a negative tilt is the block turned by 180 deg).
         azimuths: block azimuths [rad]; every tilt is placed at every azimuth.
-        heights: block surface heights ``c`` [m] along the tool axis (flange heights).
+        heights: block height offsets [m] along the tool axis (flange heights), about the
+            height that centres the block's readings in the range.
         repeats: readings per placement.
         description: one line for reports.
     """
@@ -330,6 +332,26 @@ def calibration_plan(name: str | CalibrationPlan, repeats: int | None = None) ->
     return plan if repeats is None else plan.with_repeats(repeats)
 
 
+def centered_heights(head: SensorHead, block: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
+    """Per block, the surface height ``c`` [m] in the middle of the heights at which all four
+    beams of ``head`` read inside their range -- what an operator does when "the flange is
+    adjusted to an appropriate height" (the paper). Beam ``i`` reads
+
+    .. math:: h_i = \\frac{c + o_{ix} g_x + o_{iy} g_y - o_{iz}}{d_{iz} - d_{ix} g_x - d_{iy} g_y},
+              \\quad (g_x, g_y) = \\tan\\beta\\,(\\cos\\varphi, \\sin\\varphi),
+
+    linear in ``c``; the admissible interval of each beam is intersected over the beams.
+    """
+    t = np.tan(np.asarray(block, dtype=float))
+    g = np.stack([t * np.cos(azimuth), t * np.sin(azimuth)], axis=-1)  # (M, 2)
+    o, d = head.origins, head.directions
+    offset = g @ o[:, :2].T - o[:, 2]  # (M, 4)
+    den = d[:, 2] - g @ d[:, :2].T
+    lo = np.max(head.sensor.range_min * den - offset, axis=1)
+    hi = np.min(head.sensor.range_max * den - offset, axis=1)
+    return 0.5 * (lo + hi)
+
+
 def simulate_blocks(
     head_true: VirtualHead | SensorHead,
     plan: CalibrationPlan | str,
@@ -338,9 +360,13 @@ def simulate_blocks(
     readout: Readout | None = None,
     height_jitter: float = 0.0,
     block_angle_sd: float = 0.0,
-    base_height: float = 0.0,
+    center_head: SensorHead | None = None,
 ) -> CalibrationData:
     """The readings a bench records when it runs ``plan`` with the true head.
+
+    Each placement's block height is the plan's height offset plus the centred height of
+    that block (:func:`centered_heights` for ``center_head``, the nominal head by default:
+    what the operator knows), plus jitter.
 
     Args:
         head_true: the virtual head, or a bare true head (read with ``readout``, by
@@ -353,7 +379,7 @@ def simulate_blocks(
         block_angle_sd: 1-sigma manufacturing error of each block's angle [rad]; one
             draw per distinct block tilt, shared by all its rows (the data record the
             nominal angle, as a real bench would).
-        base_height: added to every planned height [m] (0: readings near mid-range).
+        center_head: the head the heights are centred for (default: the nominal paper head).
     """
     if isinstance(head_true, SensorHead):
         head_true = VirtualHead(head_true, readout or Readout.from_sensor(head_true.sensor))
@@ -362,11 +388,13 @@ def simulate_blocks(
     if height_jitter < 0.0 or block_angle_sd < 0.0:
         raise InputError("height_jitter and block_angle_sd must be >= 0", column="height_jitter/block_angle_sd")
     plan = calibration_plan(plan)
-    block, azimuth, height = plan.placements()
+    block, azimuth, offset = plan.placements()
     tilts = np.unique(np.abs(block))
     made = dict(zip(tilts, tilts + rng.normal(0.0, block_angle_sd, len(tilts)) * (tilts > 0)))
     actual = np.sign(block) * np.array([made[abs(b)] for b in block])
-    c = height + base_height + rng.normal(0.0, height_jitter, len(block)) if height_jitter > 0.0 else height + base_height
+    c = offset + centered_heights(center_head or nominal_paper_head(), block, azimuth)
+    if height_jitter > 0.0:
+        c = c + rng.normal(0.0, height_jitter, len(block))
     h = head_true.read(block_plane(actual, azimuth, c), rng)
     return CalibrationData(block, azimuth, h)
 

@@ -11,10 +11,13 @@ perfectly known geometry on the same readings, and its Cramer-Rao bound).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..bench.accuracy import METHODS, AccuracyReport, BenchSettings, MethodFigures, run_accuracy
 from ..bench.virtual import PLANS
@@ -40,6 +43,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cylinder-radius-mm", type=float, help="stage 2 on a convex cylinder of this radius (slower)")
     p.add_argument("--paper-plan", choices=tuple(PLANS), default=BenchSettings.paper_plan, help="plan for the paper method")
     p.add_argument("--full-plan", choices=tuple(PLANS), default=BenchSettings.full_plan, help="plan for the full method")
+    p.add_argument(
+        "--height-jitter-mm", type=float, default=BenchSettings.height_jitter * 1e3, help="1-sigma block height per calibration row (default 0.5)"
+    )
+    p.add_argument("--repeats", type=int, default=BenchSettings.repeats, help="readings per block placement (default 5)")
+    p.add_argument(
+        "--blas-threads", type=int, default=1, help="BLAS threads during the run (default 1: the fits are tiny; 0 leaves them as they are)"
+    )
     p.add_argument("--no-studies", action="store_true", help="skip error vs tilt, plan comparison, error budget, floor vs height/averaging")
     add_json_flag(p)
     p.set_defaults(func=run)
@@ -53,6 +63,9 @@ def settings_from_args(args: argparse.Namespace) -> BenchSettings:
         ("--resolution-mm", np.isfinite(args.resolution_mm) and args.resolution_mm >= 0.0),
         ("--linearity-pct", np.isfinite(args.linearity_pct) and 0.0 <= args.linearity_pct < 5.0),
         ("--samples", args.samples >= 1),
+        ("--repeats", args.repeats >= 1),
+        ("--blas-threads", args.blas_threads >= 0),
+        ("--height-jitter-mm", np.isfinite(args.height_jitter_mm) and 0.0 <= args.height_jitter_mm <= 5.0),
         ("--max-tilt-deg", np.isfinite(args.max_tilt_deg) and 0.5 <= args.max_tilt_deg <= 30.0),
         ("--cylinder-radius-mm", args.cylinder_radius_mm is None or (np.isfinite(args.cylinder_radius_mm) and args.cylinder_radius_mm >= 100.0)),
     )
@@ -69,6 +82,8 @@ def settings_from_args(args: argparse.Namespace) -> BenchSettings:
         paper_plan=args.paper_plan,
         full_plan=args.full_plan,
         trials=args.trials,
+        height_jitter=args.height_jitter_mm * 1e-3,
+        repeats=args.repeats,
     )
 
 
@@ -143,11 +158,27 @@ def report_to_json(report: AccuracyReport) -> dict[str, Any]:
     return out
 
 
+@contextlib.contextmanager
+def blas_threads(n: int) -> Iterator[None]:
+    """Limit BLAS to ``n`` threads for the block (``n = 0`` changes nothing).
+
+    The calibration's least-squares fits do thousands of SVDs of ~700 x 17 matrices; with
+    several BLAS threads on a busy 2-core machine the threads' hand-offs cost more than the
+    work (measured: the default run 62 s instead of 22 s).
+    """
+    if n <= 0:
+        yield
+        return
+    with threadpool_limits(limits=n, user_api="blas"):
+        yield
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the bench; print the table or the JSON."""
     settings = settings_from_args(args)
     t0 = time.perf_counter()
-    report = run_accuracy(settings, seed=args.seed, studies=not args.no_studies)
+    with blas_threads(args.blas_threads):
+        report = run_accuracy(settings, seed=args.seed, studies=not args.no_studies)
     out = report_to_json(report)
     out["seconds"] = time.perf_counter() - t0
     if args.plots:

@@ -27,7 +27,13 @@ def run(args: argparse.Namespace) -> int:
         return 0
     lin = res["linearity"]
     base = res["baseline"]
-    print(f"bench correct ({res['cell']}): {res['n']} targets in {res['seconds']:.2f} s = {res['per_target_ms']:.3f} ms/target (target <= 1 ms), ok {100 * res['ok_rate']:.1f}%")
-    print(f"  linearity: {lin['n_small']} targets at {lin['per_target_ms_small']:.3f} ms/target; ratio full/small {lin['ratio_per_target_full_to_small']:.2f}")
+    print(
+        f"bench correct ({res['cell']}): {res['n']} targets in {res['seconds']:.2f} s = {res['per_target_ms']:.3f} ms/target "
+        f"(CPU {res['cpu_per_target_ms']:.3f} ms; target <= 1 ms), ok {100 * res['ok_rate']:.1f}%"
+    )
+    print(
+        f"  linearity: first {lin['n_small']} targets at {lin['per_target_ms_small']:.3f} ms/target; ratio per target full/small "
+        f"{lin['ratio_per_target_full_to_small']:.2f} (CPU {lin['cpu_ratio_per_target_full_to_small']:.2f})"
+    )
     print(f"  baseline ({base['what']}): {base['per_target_ms']:.3f} ms/target over {base['n']}; speed-up {res['speedup_vs_baseline']:.1f}x")
     return 0

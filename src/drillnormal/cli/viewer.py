@@ -1,0 +1,207 @@
+"""``drillnormal view``: the cell in meshcat -- live, as a self-contained HTML page, or as a PNG."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import signal
+import tempfile
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import InputError
+from ..io.headfile import load_head
+from ..io.programfile import read_program, read_program_readings
+from ..program.correct import CorrectionOptions, correct_program
+from ..program.export import write_text_atomic
+from ..robots import Robot, load_cell, load_robot
+from ..sensors.scene import parse_surface
+from ..spatial import xyzabc_from_pose
+from ..viz import (
+    CAMERA_VIEWS,
+    MESH_MODES,
+    Palette,
+    SceneInfo,
+    build_program_scene,
+    build_scene,
+    legend_html,
+    live_viewer,
+    offline_viewer,
+    render_png,
+    scene_page,
+)
+from ._common import add_json_flag, parse_vector, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``view``."""
+    p = sub.add_parser("view", help="the cell in meshcat: arm, head, beams, panel, normal, correction (live, HTML or PNG)")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--cell", help="a bundled cell (see `drillnormal cells`) or a cell TOML file")
+    which.add_argument("--urdf", help="any URDF file (with --flange)")
+    p.add_argument("--flange", help="with --urdf: the frame the head is mounted on")
+    p.add_argument("--head", help="head file (TOML) replacing the cell's / the bundled nominal head")
+    p.add_argument("--package-dir", action="append", default=[], help="with --urdf: folder for package:// meshes (repeatable)")
+    p.add_argument("--q", help="configuration: one value per joint, degrees (revolute) or mm (prismatic); default: home")
+    p.add_argument("--surface", help="panel in the tool frame at --q, e.g. plane:tilt_deg=4,azimuth_deg=30 or cylinder:radius_mm=800,tilt_deg=3")
+    p.add_argument("--program", help="drill program CSV id,x_mm,...,c_deg (with --readings): view its correction (default options of `correct`)")
+    p.add_argument("--readings", help="CSV id,h1_mm..h4_mm taken at the program's nominal poses")
+    p.add_argument("--target", help="with --program: the target shown in full (id; default the first reachable)")
+    p.add_argument("--html", help="write a self-contained static page here (no server)")
+    p.add_argument("--png", help="write a PNG rendered by headless Chromium here")
+    p.add_argument("--size", default="1280,800", help="PNG size in pixels: width,height (default 1280,800)")
+    p.add_argument("--camera", choices=CAMERA_VIEWS, default="tool", help="close-up of the head (tool) or the whole arm (cell)")
+    p.add_argument("--meshes", choices=MESH_MODES, default="triangles", help="send loaded triangles (small page) or the mesh files")
+    p.add_argument("--no-animation", action="store_true", help="leave out the animation of the correction")
+    p.add_argument("--duration", type=float, help="live viewer: stop after this many seconds (default: until Ctrl-C)")
+    add_json_flag(p)
+    p.set_defaults(func=run_view)
+
+
+def _robot(args: argparse.Namespace) -> Robot:
+    if args.cell:
+        if args.flange or args.package_dir:
+            raise InputError("--flange and --package-dir go with --urdf, not --cell", column="--cell")
+        return load_cell(args.cell)  # a --head must share the cell's flange-to-tool transform
+    if not args.flange:
+        raise InputError("--urdf needs --flange FRAME", column="--flange")
+    return load_robot(args.urdf, args.flange, load_head(args.head) if args.head else None, package_dirs=args.package_dir)
+
+
+def _q(robot: Robot, text: str | None) -> np.ndarray:
+    if text is None:
+        return robot.q_home
+    values = parse_vector(text, len(robot.joint_names), "--q")
+    si = np.array([v * 1e-3 if k == "prismatic" else np.deg2rad(v) for v, k in zip(values, robot.joint_kinds)])
+    q = robot.q_from_joint_values(si)
+    if not robot.within_limits(q, 1e-9):
+        raise InputError("configuration outside the joint limits", column="--q", value=text)
+    return q
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, h = parse_vector(text, 2, "--size")
+    if not (16 <= w <= 8192 and 16 <= h <= 8192) or w != int(w) or h != int(h):
+        raise InputError("PNG size must be two whole numbers in 16..8192", column="--size", value=text)
+    return int(w), int(h)
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    if bool(args.program) != bool(args.readings):
+        raise InputError("--program and --readings go together", column="--program" if args.readings else "--readings")
+    if args.program and (args.surface or args.q):
+        raise InputError("--surface and --q are for a single pose, not with --program", column="--surface" if args.surface else "--q")
+    if args.target and not args.program:
+        raise InputError("--target goes with --program", column="--target")
+    if args.duration is not None and (not np.isfinite(args.duration) or args.duration < 0):
+        raise InputError("--duration must be >= 0 seconds", column="--duration", value=args.duration)
+    for path in (args.html, args.png):
+        if path and not Path(path).resolve().parent.is_dir():
+            raise InputError("folder does not exist", path=path)
+
+
+def _draw(args: argparse.Namespace, robot: Robot, viewer: Any, play: bool) -> tuple[SceneInfo, str]:
+    """Build the scene into ``viewer``; returns it and the legend title."""
+    head = load_head(args.head) if args.head else robot.head
+    common: dict[str, Any] = {"camera": args.camera, "meshes": args.meshes, "animate": not args.no_animation, "play": play}
+    if args.program:
+        program = read_program(args.program)
+        h, _, _ = read_program_readings(args.readings, program)
+        run = correct_program(robot, head, program, h, CorrectionOptions())
+        info, k = build_program_scene(viewer, robot, run, h, head=head, focus=args.target, **common)
+        return info, f"{robot.name}: target {run.targets[k].id} ({run.targets[k].status}) of {len(run.targets)}"
+    q = _q(robot, args.q)
+    surface = None
+    if args.surface:
+        T = robot.fk_tool(q)
+        surface = parse_surface(args.surface).transformed(T.rotation, T.translation)
+    return build_scene(viewer, robot, q, head=head, surface_base=surface, **common), robot.name
+
+
+def _record(info: SceneInfo) -> dict[str, Any]:
+    def pose(T: Any) -> dict[str, float] | None:
+        if T is None:
+            return None
+        xyz, abc = xyzabc_from_pose(T)
+        return dict(zip(("x_mm", "y_mm", "z_mm", "a_deg", "b_deg", "c_deg"), [*(xyz * 1e3), *np.rad2deg(abc)]))
+
+    est = info.estimate
+    return {
+        "tool_pose": pose(info.T_base_tool),
+        "corrected_pose": pose(info.T_base_corrected),
+        "beams": [{"beam": b.index, "status": b.status, "h_mm": b.reading * 1e3} for b in info.beams],
+        "theta_deg": float(np.rad2deg(est.theta[0])) if est is not None else None,
+        "normal_status": est.status[0] if est is not None else None,
+        "animated": info.q_corrected is not None,
+        "notes": list(info.notes),
+    }
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block, SIGTERM raises KeyboardInterrupt (so the server is shut down)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def run_view(args: argparse.Namespace) -> int:
+    """Run ``view``: a static page and/or PNG, or a live viewer until Ctrl-C / --duration."""
+    _check_args(args)
+    size = _size(args.size)
+    robot = _robot(args)
+    if args.html or args.png:
+        viewer = offline_viewer()
+        info, title = _draw(args, robot, viewer, play=False)
+        page = scene_page(viewer, legend_html(Palette(), title, info.notes, targets=bool(args.program)))
+        record = _record(info)
+        files = []
+        with tempfile.TemporaryDirectory(prefix="drillnormal-view-") as tmp:
+            html = Path(args.html) if args.html else Path(tmp) / "scene.html"
+            write_text_atomic(html, page)
+            if args.html:
+                files.append(str(html))
+            if args.png:
+                render_png(html, args.png, size)
+                files.append(args.png)
+        record["files"] = files
+        if args.json:
+            print_json(record)
+        else:
+            for line in info.notes:
+                print(f"note: {line}")
+            for f in files:
+                print(f"wrote {f}")
+        return 0
+    with _sigterm_as_interrupt(), live_viewer() as viewer:
+        info, _ = _draw(args, robot, viewer, play=True)
+        record = _record(info) | {"url": viewer.url()}
+        if args.json:
+            print_json(record)
+        else:
+            for line in info.notes:
+                print(f"note: {line}")
+            print(f"meshcat viewer: {viewer.url()}  ({f'for {args.duration:g} s' if args.duration is not None else 'Ctrl-C to stop'})", flush=True)
+        try:
+            if args.duration is not None:
+                time.sleep(args.duration)
+            else:
+                while True:
+                    time.sleep(3600)
+        except KeyboardInterrupt:
+            pass
+    return 0

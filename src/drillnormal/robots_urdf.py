@@ -1,0 +1,298 @@
+"""Any URDF as a Pinocchio model with a ``tool`` frame: :class:`Robot` and :func:`load_robot`.
+
+URDF path + flange frame + sensor head -> :class:`Robot`, whose model carries an extra frame
+``tool`` at :math:`T_{flange,tool}` (the head's tool tip) on the flange. Joints may be revolute,
+continuous (two coordinates cos/sin in Pinocchio: nq != nv) or prismatic. The cells bundled in
+``robots/`` are read by :mod:`drillnormal.robots`, which re-exports everything here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import FrameNotFound, InputError
+from .head import SensorHead
+from .io.headfile import load_head
+from .io.resources import nominal_head_path
+
+__all__ = ["TOOL_FRAME", "Robot", "joint_kind", "load_robot"]
+
+TOOL_FRAME = "tool"  #: name of the frame added at the tool tip
+
+
+def joint_kind(joint: pin.JointModel) -> str:
+    """``"revolute"``, ``"continuous"`` (two coordinates cos/sin) or ``"prismatic"``."""
+    short = joint.shortname()
+    if joint.nq == 1 and joint.nv == 1 and (short.startswith("JointModelP") or "Prismatic" in short):
+        return "prismatic"
+    if joint.nq == 1 and joint.nv == 1 and (short.startswith("JointModelR") or "Revolute" in short):
+        return "revolute"
+    if joint.nq == 2 and joint.nv == 1 and ("RUB" in short or "Unbounded" in short):
+        return "continuous"
+    raise InputError(f"unsupported joint type {short}; arms need revolute, continuous or prismatic joints", value=short)
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A fixed-base arm with a tool frame. Poses in the base (universe) frame, SI units.
+
+    Attributes:
+        name: cell or robot name.
+        model: the Pinocchio model, with the frame ``tool`` added.
+        tool_frame_id: index of ``tool`` in ``model.frames``.
+        flange_frame: name of the flange frame.
+        T_flange_tool: tool tip in flange coordinates [m].
+        head: the sensor head whose tool frame is used (or ``None``).
+        urdf_path: the URDF file.
+        package_dirs: folders where ``package://`` meshes are searched.
+        base_placement: pose of the URDF root in the base frame (identity unless a cell sets it).
+        joint_names: the moving joints, in model order.
+        joint_kinds: ``"revolute"``, ``"continuous"`` or ``"prismatic"`` per joint.
+        q_home: default configuration (nq,).
+        description: one line for listings.
+    """
+
+    name: str
+    model: pin.Model
+    tool_frame_id: int
+    flange_frame: str
+    T_flange_tool: pin.SE3
+    head: SensorHead | None
+    urdf_path: Path
+    package_dirs: tuple[str, ...]
+    base_placement: pin.SE3
+    joint_names: tuple[str, ...]
+    joint_kinds: tuple[str, ...]
+    q_home: np.ndarray
+    description: str = ""
+    _fk_data: pin.Data = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_fk_data", self.model.createData())
+        self.q_home.setflags(write=False)
+
+    @property
+    def nq(self) -> int:
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        return int(self.model.nv)
+
+    @cached_property
+    def bounded(self) -> np.ndarray:
+        """(nq,) mask of the coordinates with position limits (revolute and prismatic joints)."""
+        mask = np.zeros(self.nq, dtype=bool)
+        for j, kind in zip(range(1, self.model.njoints), self.joint_kinds):
+            if kind != "continuous":
+                mask[self.model.idx_qs[j]] = True
+        mask.setflags(write=False)
+        return mask
+
+    @cached_property
+    def lower(self) -> np.ndarray:
+        """(nq,) lower position limits [rad | m]; ``-inf`` for continuous coordinates."""
+        return self._limits(self.model.lowerPositionLimit, -np.inf)
+
+    @cached_property
+    def upper(self) -> np.ndarray:
+        """(nq,) upper position limits [rad | m]; ``+inf`` for continuous coordinates."""
+        return self._limits(self.model.upperPositionLimit, np.inf)
+
+    def _limits(self, values: np.ndarray, fill: float) -> np.ndarray:
+        out = np.where(self.bounded, np.asarray(values, dtype=float), fill)
+        out.setflags(write=False)
+        return out
+
+    @property
+    def joint_columns(self) -> tuple[str, ...]:
+        """Edge-unit column names: ``<joint>_deg`` (revolute, continuous) or ``<joint>_mm``."""
+        return tuple(f"{n}_mm" if k == "prismatic" else f"{n}_deg" for n, k in zip(self.joint_names, self.joint_kinds))
+
+    @property
+    def frame_names(self) -> list[str]:
+        return [f.name for f in self.model.frames]
+
+    def create_data(self) -> pin.Data:
+        """A fresh ``pin.Data`` for this model (one per thread / solver)."""
+        return self.model.createData()
+
+    def fk_tool(self, q: np.ndarray) -> pin.SE3:
+        """``T_base_tool`` at configuration ``q`` (nq,), a copy."""
+        return self.fk_frame(q, self.tool_frame_id)
+
+    def fk_frame(self, q: np.ndarray, frame: int | str) -> pin.SE3:
+        """Pose of a frame (index or name) in the base frame at ``q``, a copy."""
+        fid = self.frame_id(frame) if isinstance(frame, str) else int(frame)
+        pin.forwardKinematics(self.model, self._fk_data, np.asarray(q, dtype=float))
+        return pin.updateFramePlacement(self.model, self._fk_data, fid).copy()
+
+    def frame_id(self, name: str) -> int:
+        """Index of a frame by name; :class:`FrameNotFound` lists the frames that exist."""
+        if not self.model.existFrame(name):
+            raise FrameNotFound(name, self.frame_names)
+        return int(self.model.getFrameId(name))
+
+    def joint_values(self, q: np.ndarray) -> np.ndarray:
+        """One value per joint [rad | m] (continuous joints: their angle in (-pi, pi])."""
+        q = np.asarray(q, dtype=float)
+        out = np.empty(len(self.joint_names))
+        for i, (j, kind) in enumerate(zip(range(1, self.model.njoints), self.joint_kinds)):
+            iq = self.model.idx_qs[j]
+            out[i] = np.arctan2(q[iq + 1], q[iq]) if kind == "continuous" else q[iq]
+        return out
+
+    def q_from_joint_values(self, values: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Configuration (nq,) from one value per joint [rad | m]."""
+        values = np.asarray(values, dtype=float).reshape(-1)
+        if values.shape != (len(self.joint_names),):
+            raise InputError(f"expected {len(self.joint_names)} joint values ({', '.join(self.joint_names)}), got {values.size}", value=values.size)
+        q = np.empty(self.nq)
+        for v, j, kind in zip(values, range(1, self.model.njoints), self.joint_kinds):
+            iq = self.model.idx_qs[j]
+            if kind == "continuous":
+                q[iq], q[iq + 1] = np.cos(v), np.sin(v)
+            else:
+                q[iq] = v
+        return q
+
+    def within_limits(self, q: np.ndarray, tolerance: float = 0.0) -> bool:
+        """Whether every bounded coordinate of ``q`` lies within its limits (± ``tolerance``)."""
+        q = np.asarray(q, dtype=float)
+        return bool((q >= self.lower - tolerance).all() and (q <= self.upper + tolerance).all())
+
+    def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
+        """A configuration drawn uniformly within the limits (continuous joints: uniform angle)."""
+        values = np.empty(len(self.joint_names))
+        for i, (j, kind) in enumerate(zip(range(1, self.model.njoints), self.joint_kinds)):
+            iq = self.model.idx_qs[j]
+            values[i] = rng.uniform(-np.pi, np.pi) if kind == "continuous" else rng.uniform(self.lower[iq], self.upper[iq])
+        return self.q_from_joint_values(values)
+
+    @cached_property
+    def visual_model(self) -> pin.GeometryModel:
+        """Visual geometry (meshes or primitives), loaded on first use."""
+        return self._geometry(pin.GeometryType.VISUAL)
+
+    @cached_property
+    def collision_model(self) -> pin.GeometryModel:
+        """Collision geometry, loaded on first use."""
+        return self._geometry(pin.GeometryType.COLLISION)
+
+    def _geometry(self, kind: pin.GeometryType) -> pin.GeometryModel:
+        geom = pin.buildGeomFromUrdf(self.model, str(self.urdf_path), kind, package_dirs=list(self.package_dirs))
+        for obj in geom.geometryObjects:
+            if obj.parentJoint == 0:
+                obj.placement = self.base_placement * obj.placement
+        return geom
+
+
+def _apply_base(model: pin.Model, base: pin.SE3) -> None:
+    for j in range(1, model.njoints):
+        if model.parents[j] == 0:
+            model.jointPlacements[j] = base * model.jointPlacements[j]
+    for i in range(1, len(model.frames)):
+        frame = model.frames[i]
+        if frame.parentJoint == 0:
+            frame.placement = base * frame.placement
+            model.frames[i] = frame
+
+
+def load_robot(
+    urdf_path: str | Path,
+    flange_frame: str,
+    head: SensorHead | None = None,
+    *,
+    package_dirs: Sequence[str | Path] = (),
+    name: str | None = None,
+    base_placement: pin.SE3 | None = None,
+    joint_limits: Mapping[str, tuple[float, float]] | None = None,
+    q_home: np.ndarray | Mapping[str, float] | None = None,
+    description: str = "",
+) -> Robot:
+    """Load a URDF as a :class:`Robot` with the frame ``tool`` = flange * ``head.T_flange_tool``.
+
+    Args:
+        urdf_path: the URDF file.
+        flange_frame: the frame the head is mounted on (e.g. ``tool0``).
+        head: the sensor head; ``None`` loads the bundled nominal head.
+        package_dirs: folders for ``package://`` mesh names (the URDF's folder is added).
+        base_placement: pose of the URDF root in the base frame.
+        joint_limits: joint name -> (lower, upper) [rad | m] overriding the URDF.
+        q_home: default configuration, (nq,) or joint name -> value [rad | m] (others 0);
+            ``pin.neutral`` if ``None``.
+    """
+    urdf_path = Path(urdf_path)
+    if not urdf_path.is_file():
+        raise InputError("URDF file not found", path=str(urdf_path))
+    if head is None:
+        head = load_head(nominal_head_path())
+    try:
+        model = pin.buildModelFromUrdf(str(urdf_path))
+    except (RuntimeError, ValueError) as exc:
+        raise InputError(f"cannot parse URDF: {exc}", path=str(urdf_path)) from None
+    if model.nq == 0:
+        raise InputError("the URDF has no moving joint", path=str(urdf_path))
+    kinds = tuple(joint_kind(model.joints[j]) for j in range(1, model.njoints))
+    names = tuple(model.names[j] for j in range(1, model.njoints))
+    base = pin.SE3.Identity() if base_placement is None else base_placement.copy()
+    _apply_base(model, base)
+    for joint, (lo, hi) in (joint_limits or {}).items():
+        if joint not in names:
+            raise InputError(f"joint limit for unknown joint {joint!r}; joints: {', '.join(names)}", column=joint)
+        j = model.getJointId(joint)
+        if kinds[j - 1] == "continuous":
+            raise InputError(f"joint {joint!r} is continuous and takes no position limits", column=joint)
+        if not lo <= hi:
+            raise InputError(f"joint limits need lower <= upper, got [{lo}, {hi}]", column=joint, value=(lo, hi))
+        lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+        lower[model.idx_qs[j]], upper[model.idx_qs[j]] = lo, hi
+        model.lowerPositionLimit, model.upperPositionLimit = lower, upper
+    if not model.existFrame(flange_frame):
+        raise FrameNotFound(flange_frame, [f.name for f in model.frames])
+    if model.existFrame(TOOL_FRAME):
+        raise InputError(f"the URDF already has a frame named {TOOL_FRAME!r}", path=str(urdf_path))
+    fl = model.frames[model.getFrameId(flange_frame)]
+    T_flange_tool = head.T_flange_tool.copy()
+    tool = pin.Frame(TOOL_FRAME, fl.parentJoint, model.getFrameId(flange_frame), fl.placement * T_flange_tool, pin.FrameType.OP_FRAME)
+    tool_id = int(model.addFrame(tool, False))
+    dirs = tuple(dict.fromkeys([*(str(Path(p)) for p in package_dirs), str(urdf_path.parent)]))
+    robot = Robot(
+        name=name or urdf_path.stem,
+        model=model,
+        tool_frame_id=tool_id,
+        flange_frame=flange_frame,
+        T_flange_tool=T_flange_tool,
+        head=head,
+        urdf_path=urdf_path,
+        package_dirs=dirs,
+        base_placement=base,
+        joint_names=names,
+        joint_kinds=kinds,
+        q_home=pin.neutral(model),
+        description=description,
+    )
+    return robot if q_home is None else replace(robot, q_home=_home(robot, q_home))
+
+
+def _home(robot: Robot, q_home: np.ndarray | Mapping[str, float]) -> np.ndarray:
+    if isinstance(q_home, Mapping):
+        values = robot.joint_values(robot.q_home)
+        for joint, value in q_home.items():
+            if joint not in robot.joint_names:
+                raise InputError(f"home value for unknown joint {joint!r}; joints: {', '.join(robot.joint_names)}", column=f"home.{joint}")
+            values[robot.joint_names.index(joint)] = value
+        q = robot.q_from_joint_values(values)
+    else:
+        q = np.array(q_home, dtype=float)
+        if q.shape != (robot.nq,):
+            raise InputError(f"q_home needs {robot.nq} coordinates, got {q.shape}", value=q.shape)
+    if not robot.within_limits(q, 1e-9):
+        raise InputError("home configuration outside the joint limits", column="home", value=q.tolist())
+    return q

@@ -1,0 +1,102 @@
+"""The view of a corrected drill program (:func:`drillnormal.program.correct.correct_program`).
+
+Every target is drawn coloured by its status, with its nominal and corrected drilling
+directions and a disc square to its measured normal; one target -- the *focus* -- is shown in
+full: the arm at its nominal joints, the beams of its readings, its measured normal, and the
+animation of the arm from the nominal to the corrected joints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import meshcat
+import numpy as np
+
+from .errors import InputError
+from .head import SensorHead
+from .program.correct import CorrectionRun
+from .robots import Robot
+from .viz_build import SceneInfo, build_scene
+from .viz_scene import DrillTarget
+
+__all__ = ["build_program_scene", "focus_index", "targets_from_run"]
+
+
+def targets_from_run(run: CorrectionRun) -> tuple[DrillTarget, ...]:
+    """The drawable targets of a corrected program (normals turned into the base frame)."""
+    out = []
+    for t in run.targets:
+        n = np.asarray(t.normal_tool, dtype=float)
+        normal_base = t.T_base_tool_nominal.rotation @ n if np.all(np.isfinite(n)) else None
+        out.append(DrillTarget(t.id, t.T_base_tool_nominal, t.status, t.T_base_tool, t.q, t.reason, t.q_nominal, normal_base))
+    return tuple(out)
+
+
+def focus_index(targets: Sequence[DrillTarget], focus: int | str | None = None) -> int:
+    """Index of the focus target: by position or id; default the first whose nominal joints are known."""
+    if not targets:
+        raise InputError("the program has no targets", column="targets")
+    if focus is None:
+        return next((i for i, t in enumerate(targets) if t.q_nominal is not None), 0)
+    if isinstance(focus, str):
+        ids = [t.id for t in targets]
+        if focus not in ids:
+            raise InputError(f"no target {focus!r}; targets: {', '.join(ids[:10])}{' ...' if len(ids) > 10 else ''}", column="target", value=focus)
+        return ids.index(focus)
+    if not 0 <= int(focus) < len(targets):
+        raise InputError(f"target index {focus} outside 0..{len(targets) - 1}", column="target", value=focus)
+    return int(focus)
+
+
+def build_program_scene(
+    viewer: meshcat.Visualizer,
+    robot: Robot,
+    run: CorrectionRun,
+    h: np.ndarray,
+    *,
+    head: SensorHead | None = None,
+    focus: int | str | None = None,
+    **options: Any,
+) -> tuple[SceneInfo, int]:
+    """Draw a corrected program into ``viewer``; returns the scene and the focus index.
+
+    Args:
+        robot: the cell the program was corrected for; ``head`` its head (default the robot's).
+        run: the correction (:func:`~drillnormal.program.correct.correct_program`).
+        h: the program's readings ``(N, 4)`` [m], in program order.
+        focus: the target shown in full (index or id; see :func:`focus_index`).
+        **options: more :func:`~drillnormal.viz_build.build_scene` keywords (``camera``,
+            ``palette``, ``animate``, ``play``, ``meshes``, ``surface_base``...).
+    """
+    targets = targets_from_run(run)
+    h = np.atleast_2d(np.asarray(h, dtype=float))
+    if h.shape != (len(targets), 4):
+        raise InputError(f"readings must be ({len(targets)}, 4) for {len(targets)} targets, got {h.shape}", column="h")
+    k = focus_index(targets, focus)
+    t = targets[k]
+    if t.q_nominal is None:
+        info = build_scene(viewer, robot, robot.q_home, head=head, targets=targets, correct=False, **options)
+        note = f"target {t.id}: nominal pose not reached ({t.status}); arm at home"
+        return _with_note(info, note), k
+    info = build_scene(
+        viewer,
+        robot,
+        t.q_nominal,
+        head=head,
+        readings=h[k],
+        q_corrected=t.q,
+        T_base_corrected=t.T_base_corrected,
+        correct=False,
+        targets=targets,
+        **options,
+    )
+    if t.status != "ok":
+        info = _with_note(info, f"target {t.id}: {t.status}: {t.reason}")
+    return info, k
+
+
+def _with_note(info: SceneInfo, note: str) -> SceneInfo:
+    return replace(info, notes=(*info.notes, note))
