@@ -8,8 +8,8 @@ its corrected pose (tip fixed) and joint values; the script prints them and the 
 import numpy as np
 
 from drillnormal.bench.correct import RADIUS, demo_panel, displaced
-from drillnormal.bench.demo import true_axis_errors
 from drillnormal.bench.virtual import Readout
+from drillnormal.demo import true_axis_errors
 from drillnormal.normal import CylinderShape
 from drillnormal.program.correct import CorrectionOptions, correct_program
 from drillnormal.program.panel import grid_program, surface_in_tool_frames

@@ -26,7 +26,9 @@ def paper_measured_head() -> SensorHead:
     return p.to_head(name="paper-measured")
 
 
-def perturbed_head(rng: np.random.Generator, angle_sd_deg: float = 0.6, spacing_mm: float = 0.2, out_of_plane_deg: float = 0.3, disk_deg: float = 0.3) -> SensorHead:
+def perturbed_head(
+    rng: np.random.Generator, angle_sd_deg: float = 0.6, spacing_mm: float = 0.2, out_of_plane_deg: float = 0.3, disk_deg: float = 0.3
+) -> SensorHead:
     """A head with installation errors of every kind the paper lists (built by construction)."""
     nominal = nominal_paper_head()
     p = PaperParameters(

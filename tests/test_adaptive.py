@@ -30,8 +30,7 @@ def no_thread_left():
 def test_closed_loop_target_in_the_simulator(azimuth, known_shape):
     """theta < 0.02 deg within 3 rounds on a R = 500 mm cylinder from 5 deg, over the serial bus."""
     head = nominal_paper_head()
-    r = simulated_alignment(head, CYL.format(az=azimuth), samples=16, baudrate=115200, seed=azimuth,
-                            known_shape=known_shape, tol=TOL, max_rounds=3)
+    r = simulated_alignment(head, CYL.format(az=azimuth), samples=16, baudrate=115200, seed=azimuth, known_shape=known_shape, tol=TOL, max_rounds=3)
     assert r.converged and r.reason == "converged" and r.rounds <= 3
     assert np.rad2deg(r.thetas_true[0]) == pytest.approx(5.0, abs=1e-9)
     assert r.thetas_true[-1] < TOL and r.theta < TOL
@@ -43,8 +42,7 @@ def test_closed_loop_target_in_the_simulator(azimuth, known_shape):
 def _noise_free_run(shape, rounds, azimuth=90):
     head = nominal_paper_head()
     scene = Scene.from_tool_spec(head, CYL.format(az=azimuth))
-    return align(head, scene.readings, IdealMover(scene.set_pose), scene.T_base_tool, tol=1e-12,
-                 max_rounds=rounds, shape=shape, truth=scene.theta)
+    return align(head, scene.readings, IdealMover(scene.set_pose), scene.T_base_tool, tol=1e-12, max_rounds=rounds, shape=shape, truth=scene.theta)
 
 
 def test_one_shot_is_biased_on_a_cylinder_and_the_iteration_removes_it():
@@ -83,8 +81,7 @@ def test_an_imperfect_robot_is_compensated_by_more_rounds():
         scene.set_pose(state["T"])
         return state["T"]
 
-    r = align(head, scene.readings, sloppy, scene.T_base_tool, tol=TOL, max_rounds=8,
-              shape=CylinderShape(0.5), truth=scene.theta)
+    r = align(head, scene.readings, sloppy, scene.T_base_tool, tol=TOL, max_rounds=8, shape=CylinderShape(0.5), truth=scene.theta)
     assert r.converged and 4 <= r.rounds <= 6 and r.thetas_true[-1] < TOL
 
 

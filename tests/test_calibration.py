@@ -62,7 +62,9 @@ def test_paper_method_within_its_standard_errors(rng):
     """Over repeated noisy calibrations, errors / reported stderr behave like N(0, 1)."""
     z = []
     for _ in range(12):
-        true_p = PaperParameters(np.deg2rad(45 + rng.normal(0, 0.6, 4)), 0.083 + rng.normal(0, 2e-4), 0.083 + rng.normal(0, 2e-4), PaperParameters.nominal().zero_z)
+        true_p = PaperParameters(
+            np.deg2rad(45 + rng.normal(0, 0.6, 4)), 0.083 + rng.normal(0, 2e-4), 0.083 + rng.normal(0, 2e-4), PaperParameters.nominal().zero_z
+        )
         data = blocks(true_p.to_head(), heights=(-3e-3, 3e-3), repeats=5, sigma=6e-6, rng=rng)
         res = calibrate(data, "paper")
         truth = np.r_[true_p.angles, true_p.l12, true_p.l34]

@@ -127,9 +127,9 @@ def test_missing_file(capsys, tmp_path):
     "toml,needle",
     [
         ('name = "x"\ncolour = 3\n[paper]\nangle_deg=[45,45,45,45]\nl12_mm=83\nl34_mm=83\n', "unknown key 'colour'"),
-        ('[paper]\nangle_deg=[45,45,45,45]\nl12_mm=83\nl34_mm=83\nspeed=1\n', "unknown key 'speed' in paper"),
-        ('[paper]\nangle_deg=[45,45,45]\nl12_mm=83\nl34_mm=83\n', "expected 4"),
-        ('[paper]\nangle_deg=[45,45,45,45]\nl34_mm=83\n', "missing key 'l12_mm'"),
+        ("[paper]\nangle_deg=[45,45,45,45]\nl12_mm=83\nl34_mm=83\nspeed=1\n", "unknown key 'speed' in paper"),
+        ("[paper]\nangle_deg=[45,45,45]\nl12_mm=83\nl34_mm=83\n", "expected 4"),
+        ("[paper]\nangle_deg=[45,45,45,45]\nl34_mm=83\n", "missing key 'l12_mm'"),
         ('name = "x"\n', "exactly one of [paper]"),
         ("", "empty head file"),
         ("[paper\n", "not valid TOML"),

@@ -32,6 +32,7 @@ ORDER = [
     "bench.",
     "sensors.",
     "viz",
+    "demo",
     "cli.",
 ]
 CORE_END = ORDER.index("program.")  # modules before this are the core

@@ -94,7 +94,10 @@ def test_free_spin_differs_only_about_the_tool_axis(ur10):
 
 def write_program_files(tmp_path, program, h, ids=None):
     ids = list(ids or program.ids)
-    prog_rows = [{"id": tid, **dict(zip(POSE_COLUMNS, [*(program.xyz[i] * 1e3), *np.rad2deg(program.abc[i])])), "note": f"n{i}"} for i, tid in enumerate(program.ids)]
+    prog_rows = [
+        {"id": tid, **dict(zip(POSE_COLUMNS, [*(program.xyz[i] * 1e3), *np.rad2deg(program.abc[i])])), "note": f"n{i}"}
+        for i, tid in enumerate(program.ids)
+    ]
     write_table(tmp_path / "p.csv", ["id", *POSE_COLUMNS, "note"], prog_rows)
     read_rows = [{"id": tid, **{f"h{k + 1}_mm": h[i, k] * 1e3 for k in range(4)}, "operator": "A"} for i, tid in enumerate(ids)]
     write_table(tmp_path / "m.csv", ["id", "h1_mm", "h2_mm", "h3_mm", "h4_mm", "operator"], read_rows)
@@ -105,7 +108,26 @@ def test_cli_correct_rows_verify_by_fk(tmp_path, ur10, capsys):
     program, h, _, _ = flat_setup(ur10)
     p, m = write_program_files(tmp_path, program, h)
     out = tmp_path / "c.csv"
-    code = main(["correct", "--cell", "ur10", "--program", p, "--readings", m, "--out", str(out), "--json", "--report", str(tmp_path / "rep"), "--krl", str(tmp_path / "c.dat"), "--rapid", str(tmp_path / "c.mod")])
+    code = main(
+        [
+            "correct",
+            "--cell",
+            "ur10",
+            "--program",
+            p,
+            "--readings",
+            m,
+            "--out",
+            str(out),
+            "--json",
+            "--report",
+            str(tmp_path / "rep"),
+            "--krl",
+            str(tmp_path / "c.dat"),
+            "--rapid",
+            str(tmp_path / "c.mod"),
+        ]
+    )
     res = json.loads(capsys.readouterr().out)
     assert code == 0 and res["summary"]["counts"]["ok"] == len(program)
     rows = list(csv.DictReader(out.open()))
@@ -173,6 +195,22 @@ def test_output_is_written_atomically(tmp_path, monkeypatch):
         tables.write_table(out, ["a"], rows())
     assert out.read_text() == "previous contents\n"
     assert [p.name for p in tmp_path.iterdir()] == ["c.csv"]
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+
+    from drillnormal.io.atomic import write_text_atomic
+    from drillnormal.io.tables import write_table
+
+    mask = os.umask(0o022)
+    try:
+        write_table(tmp_path / "a.csv", ["x"], [{"x": 1}])
+        write_text_atomic(tmp_path / "b.txt", "b\n")
+    finally:
+        os.umask(mask)
+    for name in ("a.csv", "b.txt"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
 
 
 def test_readings_are_matched_by_id_not_order(tmp_path, ur10):

@@ -187,8 +187,7 @@ no_stx = st.binary(max_size=12).map(lambda b: bytes(x for x in b if x != 0x02))
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.tuples(no_stx, st.integers(-0x8000, 0x7FFF), st.booleans()), max_size=10), no_stx,
-       st.lists(st.integers(0, 400), max_size=10))
+@given(st.lists(st.tuples(no_stx, st.integers(-0x8000, 0x7FFF), st.booleans()), max_size=10), no_stx, st.lists(st.integers(0, 400), max_size=10))
 def test_fuzz_frames_in_garbage_are_all_recovered_exactly(items, tail, cuts):
     stream, sent = b"", []
     for garbage, count, ack in items:

@@ -39,6 +39,7 @@ def no_thread_left():
 
 # ---- surface syntax -------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize(("tilt", "azimuth"), [(0.0, 0.0), (5.0, 30.0), (-12.0, 200.0), (40.0, 90.0)])
 def test_plane_spec_is_the_calibration_block_convention(tilt, azimuth):
     s = parse_surface(f"plane:tilt_deg={tilt},azimuth_deg={azimuth},offset_mm=1.5")
@@ -75,9 +76,19 @@ def test_cylinder_and_sphere_specs(concave):
 
 @pytest.mark.parametrize(
     "spec",
-    ["cone:radius_mm=1", "plane:tilt=5", "plane:tilt_deg=abc", "cylinder:axis=1,0,0", "cylinder:radius_mm=0",
-     "cylinder:radius_mm=100,axis=0,0,1", "cylinder:radius_mm=100,axis=1,0", "plane:tilt_deg=90", "plane:3",
-     "plane:tilt_deg=1,tilt_deg=2", "sphere:radius_mm=nan"],
+    [
+        "cone:radius_mm=1",
+        "plane:tilt=5",
+        "plane:tilt_deg=abc",
+        "cylinder:axis=1,0,0",
+        "cylinder:radius_mm=0",
+        "cylinder:radius_mm=100,axis=0,0,1",
+        "cylinder:radius_mm=100,axis=1,0",
+        "plane:tilt_deg=90",
+        "plane:3",
+        "plane:tilt_deg=1,tilt_deg=2",
+        "sphere:radius_mm=nan",
+    ],
 )
 def test_bad_surface_specs(spec):
     with pytest.raises(InputError) as err:
@@ -101,6 +112,7 @@ def test_scene_moves_the_head_over_a_fixed_surface():
 
 
 # ---- the sensor engine ----------------------------------------------------------------------
+
 
 def _engine(distance=0.036, noise=0.0, resolution=0.0, seed=0):
     return SensorEngine(lambda: distance, DEFAULT_CODEC, noise, resolution, np.random.default_rng(seed))
@@ -145,6 +157,7 @@ def test_engine_out_of_range_and_miss_give_alarms():
 
 
 # ---- faults, pacing, shutdown ---------------------------------------------------------------
+
 
 def test_fault_plans():
     plans = parse_faults(["drop=0.1", "h2:corrupt=0.2,disconnect=0.01"], delay_s=0.2, down_s=0.4)
@@ -220,9 +233,21 @@ def test_consecutive_tcp_ports():
 
 # ---- CLI ------------------------------------------------------------------------------------
 
+
 def _start_cli_simulator(*extra):
-    cmd = [sys.executable, "-m", "drillnormal.cli.main", "sensors", "simulate", "--surface",
-           "plane:tilt_deg=5,azimuth_deg=30,offset_mm=1", "--json", "--baud", "115200", *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "drillnormal.cli.main",
+        "sensors",
+        "simulate",
+        "--surface",
+        "plane:tilt_deg=5,azimuth_deg=30,offset_mm=1",
+        "--json",
+        "--baud",
+        "115200",
+        *extra,
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     lines = []
     while True:

@@ -53,7 +53,11 @@ def test_study_margin_is_the_distance_to_the_nearest_limit(program):
 
 def test_study_on_a_dask_local_cluster(program):
     from dask import distributed  # part of the test extra
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+
+    with (
+        distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         on_dask = run_study([ArmSpec(cell="ur10")], program, scheduler=client, chunk_size=4, multi_start=5)
     local = run_study([ArmSpec(cell="ur10")], program, workers=1, chunk_size=4, multi_start=5)
     assert on_dask[0].reachable.tolist() == local[0].reachable.tolist()
@@ -66,7 +70,24 @@ def test_study_cli_json_and_plots(tmp_path, capsys, program):
 
     rows = [{"id": t, **dict(zip(POSE_COLUMNS, [*(program.xyz[i] * 1e3), *np.rad2deg(program.abc[i])]))} for i, t in enumerate(program.ids)]
     write_table(tmp_path / "p.csv", ["id", *POSE_COLUMNS], rows)
-    code = main(["study", "--cell", "ur10", "--cell", "kr210", "--program", str(tmp_path / "p.csv"), "--workers", "1", "--multi-start", "3", "--plots", str(tmp_path), "--json"])
+    code = main(
+        [
+            "study",
+            "--cell",
+            "ur10",
+            "--cell",
+            "kr210",
+            "--program",
+            str(tmp_path / "p.csv"),
+            "--workers",
+            "1",
+            "--multi-start",
+            "3",
+            "--plots",
+            str(tmp_path),
+            "--json",
+        ]
+    )
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and [s["arm"] for s in out["studies"]] == ["ur10", "kr210"]
     assert out["studies"][0]["rows"][-1]["reachable"] is False
@@ -90,5 +111,5 @@ def test_demo_end_to_end(tmp_path, capsys):
     assert counts["refused"] == 1 and counts["unreachable"] == 1 and counts["ok"] == 35
     truth = res["true_error_deg"]
     assert truth["calibrated_full"]["mean"] < 0.03 < truth["nominal_head"]["mean"]
-    for key in ("corrected", "krl", "rapid", "head", "blocks", "report"):
+    for key in ("corrected", "krl", "rapid", "head", "blocks", "report", "view"):
         assert (tmp_path / "demo" / res["files"][key].split("/demo/")[-1]).exists()

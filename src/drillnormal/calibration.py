@@ -168,9 +168,7 @@ class _Model:
             self.groups: tuple[tuple[int, ...], ...] = _PAIRS
         else:
             self.x0 = np.zeros(17)
-            self.names = tuple(f"beam{i}.o{a}" for i in (1, 2, 3) for a in "xyz") + tuple(
-                f"beam{i}.tilt{k}" for i in (1, 2, 3, 4) for k in (1, 2)
-            )
+            self.names = tuple(f"beam{i}.o{a}" for i in (1, 2, 3) for a in "xyz") + tuple(f"beam{i}.tilt{k}" for i in (1, 2, 3, 4) for k in (1, 2))
             d0 = start.directions
             ref = np.where(np.abs(d0[:, 1:2]) < 0.9, np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0]))
             e1 = np.cross(d0, ref)
@@ -278,7 +276,16 @@ def _fit(model: _Model, normals: np.ndarray, h: np.ndarray, valid: np.ndarray, x
         return _projected_residuals(model.head(x), normals, h, valid, model.groups)[valid]
 
     return least_squares(
-        fun, x0, x_scale=model.scales(), bounds=model.bounds(), loss="soft_l1" if robust else "linear", f_scale=scale, method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15
+        fun,
+        x0,
+        x_scale=model.scales(),
+        bounds=model.bounds(),
+        loss="soft_l1" if robust else "linear",
+        f_scale=scale,
+        method="trf",
+        xtol=1e-15,
+        ftol=1e-15,
+        gtol=1e-15,
     )
 
 

@@ -90,3 +90,17 @@ class NotIdentifiable(CalibrationError):
     def __init__(self, message: str, parameters: Sequence[str], missing: Sequence[str] = ()) -> None:
         self.parameters = list(parameters)
         super().__init__(message, missing)
+
+
+class BrowserError(DrillNormalError):
+    """Headless Chromium is missing or failed to render a page.
+
+    Attributes:
+        command: the command line run (empty when no browser was found).
+        timed_out: whether the run was killed for taking too long.
+    """
+
+    def __init__(self, message: str, command: Sequence[str] = (), timed_out: bool = False) -> None:
+        self.command = list(command)
+        self.timed_out = timed_out
+        super().__init__(message)

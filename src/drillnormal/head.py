@@ -116,9 +116,7 @@ class PaperParameters:
     def origins(self) -> np.ndarray:
         """Zero points ``(4, 3)`` in the tool frame [m]."""
         z, z34 = self.zero_z, self.z34
-        return np.array(
-            [[-self.l12 / 2, 0.0, z], [self.l12 / 2, 0.0, z], [0.0, -self.l34 / 2, z34], [0.0, self.l34 / 2, z34]]
-        )
+        return np.array([[-self.l12 / 2, 0.0, z], [self.l12 / 2, 0.0, z], [0.0, -self.l34 / 2, z34], [0.0, self.l34 / 2, z34]])
 
     @property
     def z34(self) -> float:

@@ -21,10 +21,10 @@ from typing import Any
 import meshcat
 import numpy as np
 
-from .errors import DrillNormalError, InputError
+from .errors import BrowserError, InputError
 from .head import SensorHead
+from .io.atomic import write_text_atomic
 from .program.correct import CorrectionRun
-from .program.export import write_text_atomic
 from .robots import Robot
 from .surfaces import Surface
 from .viz_build import SceneInfo, build_scene
@@ -58,20 +58,6 @@ CHROMIUM_FLAGS = (
     "--hide-scrollbars",
 )
 _BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
-
-
-class BrowserError(DrillNormalError):
-    """Headless Chromium is missing or failed to render a page.
-
-    Attributes:
-        command: the command line run (empty when no browser was found).
-        timed_out: whether the run was killed for taking too long.
-    """
-
-    def __init__(self, message: str, command: Sequence[str] = (), timed_out: bool = False) -> None:
-        self.command = list(command)
-        self.timed_out = timed_out
-        super().__init__(message)
 
 
 def legend_html(palette: Palette, title: str = "", notes: Sequence[str] = (), targets: bool = True) -> str:

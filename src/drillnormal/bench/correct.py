@@ -50,9 +50,16 @@ def _workload(robot: Robot, n: int, rng: np.random.Generator):
     program = grid_program(demo_panel(), side, side, pitch)
     keep = np.arange(n)
     program = type(program)(
-        tuple(program.ids[i] for i in keep), program.xyz[keep], program.abc[keep], tuple(program.extra[i] for i in keep), program.extra_columns, "bench"
+        tuple(program.ids[i] for i in keep),
+        program.xyz[keep],
+        program.abc[keep],
+        tuple(program.extra[i] for i in keep),
+        program.extra_columns,
+        "bench",
     )
-    h = Readout.from_sensor(robot.head.sensor).read(robot.head.readings(surface_in_tool_frames(program, displaced(demo_panel()).surface())), robot.head.sensor, rng)
+    h = Readout.from_sensor(robot.head.sensor).read(
+        robot.head.readings(surface_in_tool_frames(program, displaced(demo_panel()).surface())), robot.head.sensor, rng
+    )
     R = np.array([program.pose(i).rotation for i in range(n)])
     shape = CylinderShape(RADIUS, np.einsum("nji,j->ni", R, demo_panel().axis))
     return program, h, shape
@@ -72,7 +79,15 @@ def _library(robot: Robot, program, h, shape, folder: Path) -> dict[str, float]:
     write_table(folder / f"corrected_{n}.csv", correction_columns(robot, program), rows)
     elapsed, cpu = time.perf_counter() - t0, time.process_time() - c0
     counts = run.counts()
-    return {"n": n, "seconds": elapsed, "cpu_seconds": cpu, "per_target_ms": 1e3 * elapsed / n, "cpu_per_target_ms": 1e3 * cpu / n, "ok": counts["ok"], "ok_rate": counts["ok"] / n}
+    return {
+        "n": n,
+        "seconds": elapsed,
+        "cpu_seconds": cpu,
+        "per_target_ms": 1e3 * elapsed / n,
+        "cpu_per_target_ms": 1e3 * cpu / n,
+        "ok": counts["ok"],
+        "ok_rate": counts["ok"] / n,
+    }
 
 
 def _baseline(robot: Robot, program, h, shape) -> dict[str, float]:

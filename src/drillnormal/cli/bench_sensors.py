@@ -87,6 +87,8 @@ def run(args: argparse.Namespace) -> int:
     head = f"{'baud':>8} {'sets/s':>9} {'limit':>9} {'fraction':>9} {'shared-line':>12}"
     print(f"{head}  ({args.transport}, {args.samples} sample(s)/set)")
     for r in rows:
-        print(f"{r['baud']:>8} {r['sets_per_s']:>9.1f} {r['line_limit_sets_per_s']:>9.1f} {r['fraction_of_limit']:>9.3f} "
-              f"{r['shared_line_limit_sets_per_s']:>12.1f}")
+        print(
+            f"{r['baud']:>8} {r['sets_per_s']:>9.1f} {r['line_limit_sets_per_s']:>9.1f} {r['fraction_of_limit']:>9.3f} "
+            f"{r['shared_line_limit_sets_per_s']:>12.1f}"
+        )
     return 0

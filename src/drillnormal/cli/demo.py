@@ -18,18 +18,29 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the demo and print where its files went."""
-    from ..bench.demo import run_demo
+    from ..demo import run_demo
 
     res = run_demo(args.out, args.seed)
     if args.json:
-        print_json({"folder": str(res.folder), "files": {k: str(v) for k, v in res.files.items()}, "summary": res.summary, "calibration": res.calibration, "true_error_deg": res.true_error_deg})
+        print_json(
+            {
+                "folder": str(res.folder),
+                "files": {k: str(v) for k, v in res.files.items()},
+                "summary": res.summary,
+                "calibration": res.calibration,
+                "true_error_deg": res.true_error_deg,
+            }
+        )
         return 0
     s, c, t = res.summary, res.calibration, res.true_error_deg
     counts = ", ".join(f"{k} {v}" for k, v in s["counts"].items() if v)
     print("drillnormal demo: UR10 cell, fuselage-like panel R = 800 mm, head with installation errors")
     e = c["errors_deg"]
     print(f"  head errors: angles {e['angles']} deg, out of plane {e['out_of_plane']} deg, disk {e['disk']} deg")
-    print(f"  calibration ({c['plan']}, {c['rows']} rows): full-model residual {c['residual_rms_mm']:.4f} mm (paper model {c['paper_residual_rms_mm']:.4f} mm)")
+    print(
+        f"  calibration ({c['plan']}, {c['rows']} rows): full-model residual {c['residual_rms_mm']:.4f} mm "
+        f"(paper model {c['paper_residual_rms_mm']:.4f} mm)"
+    )
     print(f"  program: {s['targets']} targets -> {counts}")
     tb = t["theta_before"]
     print(f"  theta before correction: mean {tb['mean']:.3f} deg, max {tb['max']:.3f} deg")

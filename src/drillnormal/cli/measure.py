@@ -151,7 +151,11 @@ def calibration_record(res: CalibrationResult, out: str) -> dict[str, object]:
             )
         rec["beams"] = beams
         rec["parameters"] = {
-            n: {"value": float(v * (1e3 if ".o" in n else np.rad2deg(1.0))), "stderr": float(s * (1e3 if ".o" in n else np.rad2deg(1.0))), "unit": "mm" if ".o" in n else "deg"}
+            n: {
+                "value": float(v * (1e3 if ".o" in n else np.rad2deg(1.0))),
+                "stderr": float(s * (1e3 if ".o" in n else np.rad2deg(1.0))),
+                "unit": "mm" if ".o" in n else "deg",
+            }
             for n, v, s in zip(res.names, res.values, res.stderr)
         }
     rec["residual_rms_mm"] = res.residual_rms * 1e3

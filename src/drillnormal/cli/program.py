@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..io.atomic import write_text_atomic
 from ..io.headfile import load_head
 from ..io.programfile import read_program, read_program_readings
 from ..io.tables import write_table
 from ..normal import CylinderShape, SphereShape
 from ..program.correct import CorrectionOptions, correct_program
-from ..program.export import krl_dat, rapid_module, write_text_atomic
+from ..program.export import krl_dat, rapid_module
 from ..program.records import correction_columns, correction_rows, summary
 from ..program.report import write_report
 from ..robots import load_cell

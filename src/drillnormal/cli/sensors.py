@@ -41,8 +41,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     sim.add_argument("--baud", type=int, default=9600, help="emulated line speed [bit/s] (default 9600; 0: no pacing)")
     sim.add_argument("--noise-mm", type=float, help="1-sigma reading noise (default: the head's sensor accuracy)")
     sim.add_argument("--seed", type=int, default=0)
-    sim.add_argument("--fault", action="append", default=[], metavar="[hN:]KIND=P,...",
-                     help="random faults per reply: drop, delay, nak, corrupt, garbage, partial, alarm, disconnect")
+    sim.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="[hN:]KIND=P,...",
+        help="random faults per reply: drop, delay, nak, corrupt, garbage, partial, alarm, disconnect",
+    )
     sim.add_argument("--delay-s", type=float, default=0.3, help="lateness of a delay fault [s]")
     sim.add_argument("--down-s", type=float, default=0.5, help="how long a disconnect lasts [s]")
     sim.add_argument("--duration", type=float, help="stop after this many seconds (default: run until stopped)")
@@ -61,8 +66,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     al = sub.add_parser("align", help="the adaptive alignment loop against the simulator (robot simulated)")
     al.add_argument("--head", help="head file (TOML); default: the bundled nominal paper head")
     al.add_argument("--surface", required=True, help=_SURFACE_HELP + " (at the start pose: tilt_deg is the misalignment)")
-    al.add_argument("--shape", choices=("plane", "known"), default="plane",
-                    help="plane fit each round, or the surface's known shape (CAD) in the estimate")
+    al.add_argument(
+        "--shape", choices=("plane", "known"), default="plane", help="plane fit each round, or the surface's known shape (CAD) in the estimate"
+    )
     al.add_argument("--method", choices=("plane", "paper"), default="plane")
     al.add_argument("--rounds", type=int, default=3, help="most corrections (default 3)")
     al.add_argument("--tol-deg", type=float, default=0.02, help="stop when theta is below this (default 0.02)")
@@ -71,8 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     al.add_argument("--pty", action="store_true", help="virtual sensors on ptys instead of TCP")
     al.add_argument("--noise-mm", type=float, help="1-sigma reading noise (default: the head's sensor accuracy)")
     al.add_argument("--seed", type=int, default=0)
-    al.add_argument("--robot", default="ideal",
-                    help="'ideal' (every target reached) or a cell name, e.g. ur10 (IK moves the head)")
+    al.add_argument("--robot", default="ideal", help="'ideal' (every target reached) or a cell name, e.g. ur10 (IK moves the head)")
     add_json_flag(al)
     al.set_defaults(func=run_align)
 
@@ -108,8 +113,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     noise = _non_negative(args.noise_mm, "--noise-mm")
     plans = parse_faults(args.fault, _non_negative(args.delay_s, "--delay-s"), _non_negative(args.down_s, "--down-s"))
     duration = _non_negative(args.duration, "--duration")
-    kw: dict[str, Any] = dict(baudrate=args.baud or None, noise=None if noise is None else noise * 1e-3,
-                              faults=plans, seed=args.seed)
+    kw: dict[str, Any] = dict(baudrate=args.baud or None, noise=None if noise is None else noise * 1e-3, faults=plans, seed=args.seed)
     if args.tcp:
         host, port = _tcp(args.tcp)
         sim = SensorSimulator.tcp(scene, host, port, **kw)
@@ -120,9 +124,14 @@ def run_simulate(args: argparse.Namespace) -> int:
     try:
         h = scene.readings()
         if args.json:
-            print_json({"urls": {f"h{i + 1}": u for i, u in enumerate(sim.urls)}, "baud": args.baud,
-                        "readings_mm": {f"h{i + 1}_mm": v * 1e3 for i, v in enumerate(h)},
-                        "theta_deg": np.rad2deg(scene.theta())})
+            print_json(
+                {
+                    "urls": {f"h{i + 1}": u for i, u in enumerate(sim.urls)},
+                    "baud": args.baud,
+                    "readings_mm": {f"h{i + 1}_mm": v * 1e3 for i, v in enumerate(h)},
+                    "theta_deg": np.rad2deg(scene.theta()),
+                }
+            )
         else:
             for i, url in enumerate(sim.urls):
                 true = f"true reading {h[i] * 1e3:.4f} mm" if np.isfinite(h[i]) else "no reading"
@@ -202,20 +211,45 @@ def run_align(args: argparse.Namespace) -> int:
             return IkMover(robot, q0, on_reached)
 
     result = simulated_alignment(
-        head, args.surface, T_base_tool=T0, mover=mover, samples=args.samples, baudrate=args.baud,
-        transport="pty" if args.pty else "tcp", noise=None if noise is None else noise * 1e-3, seed=args.seed,
-        known_shape=args.shape == "known", tol=np.deg2rad(args.tol_deg), max_rounds=args.rounds, method=args.method,
+        head,
+        args.surface,
+        T_base_tool=T0,
+        mover=mover,
+        samples=args.samples,
+        baudrate=args.baud,
+        transport="pty" if args.pty else "tcp",
+        noise=None if noise is None else noise * 1e-3,
+        seed=args.seed,
+        known_shape=args.shape == "known",
+        tol=np.deg2rad(args.tol_deg),
+        max_rounds=args.rounds,
+        method=args.method,
     )
     steps = []
     for k, st in enumerate(result.steps):
-        rec = {"round": k, "theta_deg": np.rad2deg(st.theta), "theta_sigma_deg": np.rad2deg(st.theta_sigma),
-               "theta_true_deg": np.rad2deg(st.theta_true),
-               "h_mm": st.h * 1e3, "reading_status": list(st.reading_status), "normal_status": st.normal_status}
+        rec = {
+            "round": k,
+            "theta_deg": np.rad2deg(st.theta),
+            "theta_sigma_deg": np.rad2deg(st.theta_sigma),
+            "theta_true_deg": np.rad2deg(st.theta_true),
+            "h_mm": st.h * 1e3,
+            "reading_status": list(st.reading_status),
+            "normal_status": st.normal_status,
+        }
         rec.update(_pose_record(st.T_base_tool))
         steps.append(rec)
-    out = {"converged": result.converged, "rounds": result.rounds, "tol_deg": args.tol_deg, "reason": result.reason,
-           "theta_deg": np.rad2deg(result.theta), "theta_true_deg": np.rad2deg(result.thetas_true[-1]),
-           "shape": args.shape, "robot": args.robot, "samples": args.samples, "steps": steps}
+    out = {
+        "converged": result.converged,
+        "rounds": result.rounds,
+        "tol_deg": args.tol_deg,
+        "reason": result.reason,
+        "theta_deg": np.rad2deg(result.theta),
+        "theta_true_deg": np.rad2deg(result.thetas_true[-1]),
+        "shape": args.shape,
+        "robot": args.robot,
+        "samples": args.samples,
+        "steps": steps,
+    }
     if args.json:
         print_json(out)
     else:

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..io.atomic import write_text_atomic
 from ..io.headfile import load_head
 from ..io.programfile import read_program, read_program_readings
 from ..program.correct import CorrectionOptions, correct_program
-from ..program.export import write_text_atomic
 from ..robots import Robot, load_cell, load_robot
 from ..sensors.scene import parse_surface
 from ..spatial import xyzabc_from_pose

@@ -42,6 +42,7 @@ import numpy as np
 from ..errors import HeadError
 from ..head import NOMINAL_ANGLE, PaperParameters, SensorHead, SensorModel, default_T_flange_tool
 from ..spatial import abc_from_rotation, pose_from_xyzabc
+from .atomic import write_text_atomic
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -61,7 +62,9 @@ def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str, path: s
     for key in table:
         if key not in allowed:
             raise HeadError(
-                f"unknown key {key!r} in {where}; allowed: {', '.join(sorted(allowed))}", path=path, column=f"{where}.{key}" if where != "top level" else key
+                f"unknown key {key!r} in {where}; allowed: {', '.join(sorted(allowed))}",
+                path=path,
+                column=f"{where}.{key}" if where != "top level" else key,
             )
 
 
@@ -190,9 +193,4 @@ def head_to_toml(head: SensorHead, comment: str = "", paper: bool | None = None)
 
 def dump_head(head: SensorHead, path: str | os.PathLike[str], comment: str = "", paper: bool | None = None) -> None:
     """Write a head file atomically (a temporary file renamed over the target)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(head_to_toml(head, comment, paper))
-    os.replace(tmp, path)
-
-
+    write_text_atomic(path, head_to_toml(head, comment, paper))

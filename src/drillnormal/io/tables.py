@@ -11,14 +11,13 @@ from __future__ import annotations
 import csv
 import math
 import os
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from .atomic import atomic_open
 
 __all__ = [
     "READING_COLUMNS",
@@ -81,9 +80,7 @@ def read_table(path: str | os.PathLike[str], required: Sequence[str]) -> Table:
         seen.add(c)
     missing = [c for c in required if c not in header]
     if missing:
-        raise InputError(
-            f"missing column(s) {', '.join(missing)}; the header has: {', '.join(header)}", path=path, column=missing[0]
-        )
+        raise InputError(f"missing column(s) {', '.join(missing)}; the header has: {', '.join(header)}", path=path, column=missing[0])
     rows = []
     for k, ln in enumerate(lines[1:], start=1):
         if len(ln) != len(header):
@@ -130,16 +127,8 @@ def _cell(value: object) -> str:
 
 def write_table(path: str | os.PathLike[str], columns: Sequence[str], rows: Iterable[Mapping[str, object]]) -> None:
     """Write a CSV file atomically: into a temporary file beside it, then renamed over it."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent if str(path.parent) else ".")
-    try:
-        with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
-            w = csv.writer(f)
-            w.writerow(columns)
-            for row in rows:
-                w.writerow([_cell(row.get(c)) for c in columns])
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, newline="") as f:
+        w = csv.writer(f)
+        w.writerow(columns)
+        for row in rows:
+            w.writerow([_cell(row.get(c)) for c in columns])

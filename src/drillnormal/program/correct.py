@@ -196,7 +196,17 @@ def _correct_one(
     nan = float("nan")
 
     def failed(status: str, reason: str) -> TargetCorrection:
-        return TargetCorrection(status=status, reason=reason, T_base_tool=None, q=None, theta_after=nan, position_error=nan, orientation_error=nan, iterations=iterations, **common)
+        return TargetCorrection(
+            status=status,
+            reason=reason,
+            T_base_tool=None,
+            q=None,
+            theta_after=nan,
+            position_error=nan,
+            orientation_error=nan,
+            iterations=iterations,
+            **common,
+        )
 
     if not est.ok[i]:
         return failed("no_normal", est.status[i])

@@ -6,11 +6,8 @@ reason, so nothing is lost silently.
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
@@ -18,21 +15,7 @@ from ..robots import Robot
 from ..spatial import quaternion_wxyz, xyzabc_from_pose
 from .correct import CorrectionRun
 
-__all__ = ["krl_dat", "rapid_module", "write_text_atomic"]
-
-
-def write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
-    """Write a text file through a temporary file renamed over the target."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent if str(path.parent) else ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+__all__ = ["krl_dat", "rapid_module"]
 
 
 def _names(ids: Sequence[str], prefix: str, limit: int) -> list[str]:
@@ -131,8 +114,7 @@ def rapid_module(run: CorrectionRun, robot: Robot, module: str = "DrillCorrected
         eax = ",".join(([eax] if eax else []) + ["9E9"] * (6 - len(ext)))
         lines.append(f"  ! {t.id}: theta before {np.rad2deg(t.theta_before):.4f} deg")
         lines.append(
-            f"  CONST robtarget {name}:=[[{_f(x)},{_f(y)},{_f(z)}],[{w:.8f},{qx:.8f},{qy:.8f},{qz:.8f}],"
-            f"[{cf[0]},{cf[1]},{cf[2]},{cf[3]}],[{eax}]];"
+            f"  CONST robtarget {name}:=[[{_f(x)},{_f(y)},{_f(z)}],[{w:.8f},{qx:.8f},{qy:.8f},{qz:.8f}],[{cf[0]},{cf[1]},{cf[2]},{cf[3]}],[{eax}]];"
         )
         axes = (rot + [0.0] * 6)[:6]
         lines.append(f"  CONST jointtarget j{name[1:]}:=[[{','.join(_f(v) for v in axes)}],[{eax}]];")

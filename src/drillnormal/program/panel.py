@@ -97,5 +97,3 @@ def small_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     """Rotation of ``angle`` [rad] about ``axis`` (for assembly errors)."""
     axis = np.asarray(axis, dtype=float)
     return pin.exp3(axis / np.linalg.norm(axis) * angle)
-
-

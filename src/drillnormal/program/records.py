@@ -56,9 +56,7 @@ def correction_columns(robot: Robot, program: DrillProgram, reading_extras: Sequ
     ]
 
 
-def correction_rows(
-    run: CorrectionRun, robot: Robot, program: DrillProgram, reading_extra: Sequence[dict[str, str]] = ()
-) -> list[dict[str, object]]:
+def correction_rows(run: CorrectionRun, robot: Robot, program: DrillProgram, reading_extra: Sequence[dict[str, str]] = ()) -> list[dict[str, object]]:
     """One dict per target, in program order (mm, deg; ``None`` = empty cell)."""
     rows = []
     extras = list(reading_extra) or [{} for _ in run.targets]

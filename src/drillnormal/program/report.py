@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .export import write_text_atomic
+from ..io.atomic import write_text_atomic
 
 __all__ = ["panel_layout", "report_text", "write_report"]
 

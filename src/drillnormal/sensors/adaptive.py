@@ -220,8 +220,13 @@ class IkMover:
             (raises :class:`~drillnormal.errors.DrillNormalError` when it does not converge).
     """
 
-    def __init__(self, robot: Any, q: np.ndarray, on_reached: Callable[[pin.SE3], None] | None = None,
-                 solve: Callable[[Any, pin.SE3, np.ndarray], np.ndarray] | None = None) -> None:
+    def __init__(
+        self,
+        robot: Any,
+        q: np.ndarray,
+        on_reached: Callable[[pin.SE3], None] | None = None,
+        solve: Callable[[Any, pin.SE3, np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         self.robot, self.q, self.on_reached = robot, np.array(q, dtype=float), on_reached
         self._solve = solve or _default_ik
         self.history: list[np.ndarray] = [self.q.copy()]
@@ -297,8 +302,7 @@ def simulated_alignment(
         raise InputError("transport is 'tcp' or 'pty'", column="transport", value=transport)
     start = SensorSimulator.tcp if transport == "tcp" else SensorSimulator.pty
     move = (mover or IdealMover)(scene.set_pose)
-    with start(scene, baudrate=baudrate, noise=noise, seed=seed) as sim, \
-            SensorBus(sim.urls, baudrate=baudrate or 115200, timeout=timeout) as bus:
+    with start(scene, baudrate=baudrate, noise=noise, seed=seed) as sim, SensorBus(sim.urls, baudrate=baudrate or 115200, timeout=timeout) as bus:
         if known_shape:
             align_kwargs["shape"] = scene.shape_at
         align_kwargs.setdefault("sigma_h", (head.sensor.accuracy if noise is None else noise) / np.sqrt(samples))

@@ -154,8 +154,9 @@ class _Link:
             return False
         self.attempts += 1
         try:
-            port = serial.serial_for_url(self.url, baudrate=self.bus.baudrate, timeout=self.bus.timeout,
-                                         write_timeout=self.bus.timeout, do_not_open=True)
+            port = serial.serial_for_url(
+                self.url, baudrate=self.bus.baudrate, timeout=self.bus.timeout, write_timeout=self.bus.timeout, do_not_open=True
+            )
             port.open()
         except _IO_ERRORS + (ValueError, KeyError) as exc:
             self.error = f"disconnected: {exc}"
@@ -258,9 +259,18 @@ class SensorBus:
     Use as a context manager, or call :meth:`close`. One bus is used from one thread at a time.
     """
 
-    def __init__(self, urls: Sequence[str], *, baudrate: int = 9600, timeout: float = 0.1,
-                 codecs: CountCodec | Sequence[CountCodec] = DEFAULT_CODEC, drain_s: float | None = None,
-                 max_drain_s: float = 2.0, backoff_min: float = 0.05, backoff_max: float = 2.0) -> None:
+    def __init__(
+        self,
+        urls: Sequence[str],
+        *,
+        baudrate: int = 9600,
+        timeout: float = 0.1,
+        codecs: CountCodec | Sequence[CountCodec] = DEFAULT_CODEC,
+        drain_s: float | None = None,
+        max_drain_s: float = 2.0,
+        backoff_min: float = 0.05,
+        backoff_max: float = 2.0,
+    ) -> None:
         urls = [str(u) for u in urls]
         if len(urls) != 4:
             raise InputError(f"need four sensor URLs (h1..h4), got {len(urls)}", column="url", value=urls)
@@ -363,13 +373,19 @@ class SensorBus:
                 out_status.append(last_fail[i])
             else:
                 out_status.append(f"{last_fail[i]} ({n_ok[i]}/{samples} samples ok)")
-        return ReadingSet(h=h, status=tuple(out_status), t_s=0.5 * (t0 + time.time()), t_sensor_s=t_sensor,  # type: ignore[arg-type]
-                          samples=samples, n_ok=n_ok, spread_s=spread)
+        return ReadingSet(
+            h=h,
+            status=tuple(out_status),
+            t_s=0.5 * (t0 + time.time()),
+            t_sensor_s=t_sensor,  # type: ignore[arg-type]
+            samples=samples,
+            n_ok=n_ok,
+            spread_s=spread,
+        )
 
     def command(self, frame: bytes) -> tuple[str, str, str, str]:
         """Send a control frame to all four; per sensor ``"ok"``, ``"nak"`` or the failure."""
-        return tuple(("ok" if ex.reply.ack else "nak") if ex.reply is not None else ex.status
-                     for ex in self.exchange(frame))  # type: ignore[return-value]
+        return tuple(("ok" if ex.reply.ack else "nak") if ex.reply is not None else ex.status for ex in self.exchange(frame))  # type: ignore[return-value]
 
     def laser(self, on: bool) -> tuple[str, str, str, str]:
         """Switch the four lasers on or off; per-sensor status."""
@@ -378,8 +394,7 @@ class SensorBus:
     def read_setting(self, register: int) -> tuple[int | None, int | None, int | None, int | None]:
         """A setting register (e.g. :data:`~.protocol.AVERAGING_REGISTER`) of each sensor; None if it
         did not answer with an ACK."""
-        return tuple(ex.reply.d2 if ex.reply is not None and ex.reply.ack else None
-                     for ex in self.exchange(read_setting_frame(register)))  # type: ignore[return-value]
+        return tuple(ex.reply.d2 if ex.reply is not None and ex.reply.ack else None for ex in self.exchange(read_setting_frame(register)))  # type: ignore[return-value]
 
     def write_setting(self, register: int, value: int) -> tuple[str, str, str, str]:
         """Write a setting register on all four (two frames each); per-sensor status."""
@@ -405,8 +420,10 @@ class SensorBus:
     def health(self) -> tuple[dict[str, object], ...]:
         """Per sensor: ``url``, ``connected``, ``error`` (last), ``attempts`` (failed opens in a row),
         ``backoff_s`` (wait before the next one)."""
-        return tuple({"url": link.url, "connected": link.port is not None, "error": link.error,
-                      "attempts": link.attempts, "backoff_s": link.backoff} for link in self._links)
+        return tuple(
+            {"url": link.url, "connected": link.port is not None, "error": link.error, "attempts": link.attempts, "backoff_s": link.backoff}
+            for link in self._links
+        )
 
     def close(self) -> None:
         for link in self._links:

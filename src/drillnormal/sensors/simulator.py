@@ -135,8 +135,7 @@ class SensorEngine:
         rng: noise generator.
     """
 
-    def __init__(self, distance: Callable[[], float], codec: CountCodec, noise: float, resolution: float,
-                 rng: np.random.Generator) -> None:
+    def __init__(self, distance: Callable[[], float], codec: CountCodec, noise: float, resolution: float, rng: np.random.Generator) -> None:
         self.distance, self.codec, self.noise, self.resolution, self.rng = distance, codec, noise, resolution, rng
         self.laser_on = True
         self.zero_shift = 0.0  # [m] subtracted after "set zero"
@@ -201,8 +200,17 @@ class VirtualSensor:
         seed: seed of the fault RNG.
     """
 
-    def __init__(self, engine: SensorEngine, port: TcpPort | PtyPort, *, baudrate: float | None = 9600,
-                 faults: FaultPlan | None = None, response_s: float = 0.0, seed: int = 0, name: str = "sensor") -> None:
+    def __init__(
+        self,
+        engine: SensorEngine,
+        port: TcpPort | PtyPort,
+        *,
+        baudrate: float | None = 9600,
+        faults: FaultPlan | None = None,
+        response_s: float = 0.0,
+        seed: int = 0,
+        name: str = "sensor",
+    ) -> None:
         self.engine, self._port, self.baudrate, self.name = engine, port, baudrate, name
         self.faults = faults or FaultPlan()
         self.response_s = response_s
@@ -335,9 +343,18 @@ class SensorSimulator:
         seed: base seed of the noise and fault generators (each sensor derives its own).
     """
 
-    def __init__(self, scene: Scene, *, codec: CountCodec = DEFAULT_CODEC, baudrate: float | None = 9600,
-                 noise: float | None = None, resolution: float | None = None,
-                 faults: FaultPlan | Sequence[FaultPlan] | None = None, response_s: float = 0.0, seed: int = 0) -> None:
+    def __init__(
+        self,
+        scene: Scene,
+        *,
+        codec: CountCodec = DEFAULT_CODEC,
+        baudrate: float | None = 9600,
+        noise: float | None = None,
+        resolution: float | None = None,
+        faults: FaultPlan | Sequence[FaultPlan] | None = None,
+        response_s: float = 0.0,
+        seed: int = 0,
+    ) -> None:
         self.scene, self.codec, self.baudrate, self.response_s, self.seed = scene, codec, baudrate, response_s, seed
         self.noise = scene.head.sensor.accuracy if noise is None else noise
         self.resolution = scene.head.sensor.resolution if resolution is None else resolution
@@ -365,8 +382,15 @@ class SensorSimulator:
             for i, port in enumerate(ports):
                 rng = np.random.default_rng([self.seed, i, 0])
                 engine = SensorEngine(self._beam(i), self.codec, self.noise, self.resolution, rng)
-                sensor = VirtualSensor(engine, port, baudrate=self.baudrate, faults=self._plans[i],
-                                       response_s=self.response_s, seed=self.seed * 4 + i + 1, name=f"h{i + 1}")
+                sensor = VirtualSensor(
+                    engine,
+                    port,
+                    baudrate=self.baudrate,
+                    faults=self._plans[i],
+                    response_s=self.response_s,
+                    seed=self.seed * 4 + i + 1,
+                    name=f"h{i + 1}",
+                )
                 self.sensors += (sensor.start(),)
         except BaseException:
             self.close()

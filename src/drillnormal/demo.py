@@ -16,21 +16,23 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..calibration import block_plane, calibrate, read_calibration_csv
-from ..io.headfile import dump_head
-from ..io.programfile import POSE_COLUMNS, DrillProgram, read_program, read_program_readings
-from ..io.tables import READING_COLUMNS, write_table
-from ..normal import CylinderShape
-from ..program.correct import CorrectionOptions, CorrectionRun, correct_program
-from ..program.export import krl_dat, rapid_module, write_text_atomic
-from ..program.panel import Panel, grid_program, small_rotation, surface_in_tool_frames
-from ..program.records import correction_columns, correction_rows, summary
-from ..program.report import write_report
-from ..robots import Robot, load_cell
-from ..spatial import xyzabc_from_pose
-from ..surfaces import Cylinder
-from .correct import RADIUS, demo_panel, displaced
-from .virtual import InstallationErrors, Readout, VirtualHead, simulate_blocks, write_blocks_csv
+from .bench.correct import RADIUS, demo_panel, displaced
+from .bench.virtual import InstallationErrors, Readout, VirtualHead, simulate_blocks, write_blocks_csv
+from .calibration import block_plane, calibrate, read_calibration_csv
+from .io.atomic import write_text_atomic
+from .io.headfile import dump_head
+from .io.programfile import POSE_COLUMNS, DrillProgram, read_program, read_program_readings
+from .io.tables import READING_COLUMNS, write_table
+from .normal import CylinderShape
+from .program.correct import CorrectionOptions, CorrectionRun, correct_program
+from .program.export import krl_dat, rapid_module
+from .program.panel import Panel, grid_program, small_rotation, surface_in_tool_frames
+from .program.records import correction_columns, correction_rows, summary
+from .program.report import write_report
+from .robots import Robot, load_cell
+from .spatial import xyzabc_from_pose
+from .surfaces import Cylinder
+from .viz import write_program_html
 
 __all__ = ["DemoResult", "run_demo"]
 
@@ -147,7 +149,11 @@ def run_demo(folder: str | Path = "drillnormal-demo", seed: int = 2026, robot: R
     for p in write_report(folder / "report", info, rows):
         files[p.stem] = p
 
-    # 4. what only a simulation can show: the true error of every hole
+    # 4. the cell as a self-contained meshcat page (arm, beams, panel, normals, targets by status)
+    files["view"] = folder / "view.html"
+    write_program_html(files["view"], robot, run, h, head=cal.head, surface_base=real)
+
+    # 5. what only a simulation can show: the true error of every hole
     uncal = correct_program(robot, nominal, program, h, options)
     before = np.array([t.theta_before for t in run.targets])
     truth = {
@@ -161,6 +167,10 @@ def run_demo(folder: str | Path = "drillnormal-demo", seed: int = 2026, robot: R
         "residual_rms_mm": cal.residual_rms * 1e3,
         "paper_residual_rms_mm": cal_paper.residual_rms * 1e3,
         "rejected_rows": list(cal.rejected_rows),
-        "errors_deg": {"angles": np.rad2deg(errors.angles).round(3).tolist(), "out_of_plane": np.rad2deg(errors.out_of_plane).round(3).tolist(), "disk": round(float(np.rad2deg(errors.disk)), 3)},
+        "errors_deg": {
+            "angles": np.rad2deg(errors.angles).round(3).tolist(),
+            "out_of_plane": np.rad2deg(errors.out_of_plane).round(3).tolist(),
+            "disk": round(float(np.rad2deg(errors.disk)), 3),
+        },
     }
     return DemoResult(folder, files, info, calib, truth)
