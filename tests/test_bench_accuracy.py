@@ -29,16 +29,6 @@ from drillnormal.head import nominal_paper_head
 from drillnormal.normal import estimate_normal
 from drillnormal.surfaces import Plane
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    """The calibrations' tiny SVDs run faster on one BLAS thread (see cli.bench_accuracy.blas_threads)."""
-    from drillnormal.cli.bench_accuracy import blas_threads
-
-    with blas_threads(1):
-        yield
-
-
 SMALL = BenchSettings(trials=2, sequences=4, study_heads=1, study_eval=200)
 NO_ERRORS = replace(SMALL, angle_error=0.0, spacing_error=0.0, out_of_plane=0.0, disk=0.0, origin_sd=0.0, linearity=0.0)
 

@@ -28,16 +28,6 @@ from drillnormal.io.headfile import load_head
 from drillnormal.normal import estimate_normal
 from drillnormal.surfaces import Plane
 
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    """The calibrations' tiny SVDs run faster on one BLAS thread (see cli.bench_accuracy.blas_threads)."""
-    from drillnormal.cli.bench_accuracy import blas_threads
-
-    with blas_threads(1):
-        yield
-
-
 SENSOR = SensorModel()
 FS = SENSOR.range_max - SENSOR.range_min
 

@@ -75,3 +75,71 @@ def parse_vector(text: str, n: int, flag: str) -> np.ndarray:
     if values.shape != (n,) or not np.all(np.isfinite(values)):
         raise InputError(f"expected {n} comma-separated numbers, got {text!r}", column=flag, value=text)
     return values
+
+
+def add_arm_args(parser: Any, head_help: str) -> None:
+    """``--cell CELL | --urdf PATH --flange FRAME`` (+ ``--head``, ``--package-dir``)."""
+    which = parser.add_mutually_exclusive_group(required=True)
+    which.add_argument("--cell", help="a bundled cell (see `drillnormal cells`) or a cell TOML file")
+    which.add_argument("--urdf", help="any URDF file (with --flange)")
+    parser.add_argument("--flange", help="with --urdf: the frame the head is mounted on")
+    parser.add_argument("--head", help=head_help)
+    parser.add_argument("--package-dir", action="append", default=[], help="with --urdf: folder for package:// meshes (repeatable)")
+
+
+def robot_from_args(args: Any, head_with_cell: bool = False) -> Any:
+    """The :class:`~drillnormal.robots.Robot` the arm flags name (see :func:`add_arm_args`)."""
+    from ..errors import InputError
+    from ..io.headfile import load_head
+    from ..robots import load_cell, load_robot
+
+    if args.cell:
+        extra = [f for f, v in (("--flange", args.flange), ("--package-dir", args.package_dir), ("--head", not head_with_cell and args.head)) if v]
+        if extra:
+            raise InputError(f"{', '.join(extra)} go(es) with --urdf, not --cell", column="--cell")
+        return load_cell(args.cell)
+    if not args.flange:
+        raise InputError("--urdf needs --flange FRAME", column="--flange")
+    return load_robot(args.urdf, args.flange, load_head(args.head) if args.head else None, package_dirs=args.package_dir)
+
+
+def q_from_edge(robot: Any, text: str, flag: str) -> np.ndarray:
+    """A configuration from one value per joint: degrees (revolute) or millimetres (prismatic)."""
+    values = parse_vector(text, len(robot.joint_names), flag)
+    si = np.array([v * 1e-3 if k == "prismatic" else np.deg2rad(v) for v, k in zip(values, robot.joint_kinds)])
+    return robot.q_from_joint_values(si)
+
+
+def add_shape_args(parser: Any, axis_frame: str) -> None:
+    """Flags of a known-radius panel (curved-panel normal)."""
+    parser.add_argument("--cylinder-radius-mm", type=float, help="curved panel: cylinder radius (>0 convex, <0 concave)")
+    parser.add_argument("--cylinder-axis", default="1,0,0", help=f"cylinder axis direction in the {axis_frame} frame (default 1,0,0)")
+    parser.add_argument("--sphere-radius-mm", type=float, help="curved panel: sphere radius (>0 convex, <0 concave)")
+
+
+def shape_from_args(args: Any, rotations: np.ndarray | None = None) -> Any:
+    """The panel shape of :func:`add_shape_args`, or ``None``.
+
+    Args:
+        rotations: ``(N, 3, 3)`` tool orientations when the axis is given in the base frame:
+            the shape then holds the axis as seen from each tool frame.
+    """
+    from ..errors import InputError
+    from ..normal import CylinderShape, SphereShape
+
+    if args.cylinder_radius_mm is not None and args.sphere_radius_mm is not None:
+        raise InputError("give --cylinder-radius-mm or --sphere-radius-mm, not both", column="--sphere-radius-mm")
+    for flag, r in (("--cylinder-radius-mm", args.cylinder_radius_mm), ("--sphere-radius-mm", args.sphere_radius_mm)):
+        if r is not None and (not np.isfinite(r) or abs(r) < 1.0):
+            raise InputError(f"radius must be finite and at least 1 mm in size, got {r}", column=flag, value=r)
+    if args.sphere_radius_mm is not None:
+        return SphereShape(args.sphere_radius_mm * 1e-3)
+    if args.cylinder_radius_mm is None:
+        return None
+    axis = parse_vector(args.cylinder_axis, 3, "--cylinder-axis")
+    if np.linalg.norm(axis) == 0:
+        raise InputError("the cylinder axis must not be zero", column="--cylinder-axis", value=args.cylinder_axis)
+    axis = axis / np.linalg.norm(axis)
+    if rotations is not None:
+        axis = np.einsum("nji,j->ni", rotations, axis)
+    return CylinderShape(args.cylinder_radius_mm * 1e-3, axis)

@@ -9,10 +9,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..ik import QP_SOLVERS, IKOptions, IKResult, IKSolver
-from ..io.headfile import load_head
-from ..robots import Robot, list_cells, load_cell, load_robot
+from ..program.records import joint_values_edge
+from ..robots import Robot, list_cells, load_cell
 from ..spatial import pose_from_xyzabc, xyzabc_from_pose
-from ._common import add_json_flag, print_json
+from ._common import add_arm_args, add_json_flag, parse_vector, print_json, q_from_edge, robot_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,12 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.set_defaults(func=run_cells)
 
     p = sub.add_parser("ik", help="joint values that put the tool at a pose (QP differential IK)")
-    which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--cell", help="a bundled cell (see `drillnormal cells`) or a cell TOML file")
-    which.add_argument("--urdf", help="any URDF file (with --flange)")
-    p.add_argument("--flange", help="with --urdf: the frame the head is mounted on")
-    p.add_argument("--head", help="with --urdf: head file (TOML) giving the tool tip; default: the bundled nominal head")
-    p.add_argument("--package-dir", action="append", default=[], help="with --urdf: folder for package:// meshes (repeatable)")
+    add_arm_args(p, "with --urdf: head file (TOML) giving the tool tip; default: the bundled nominal head")
     p.add_argument("--pose", required=True, help="target tool pose x_mm,y_mm,z_mm,a_deg,b_deg,c_deg (KUKA A-B-C) in the base frame")
     p.add_argument("--q0", help="start: one value per joint, degrees (revolute) or millimetres (prismatic); default: the cell's home")
     p.add_argument("--free-spin", action="store_true", help="leave the spin about the tool axis free (5-DOF drilling task)")
@@ -61,37 +56,9 @@ def run_cells(args: argparse.Namespace) -> int:
     return 0
 
 
-def _numbers(text: str, n: int | None, flag: str) -> np.ndarray:
-    try:
-        values = np.array([float(v) for v in text.split(",")])
-    except ValueError:
-        raise InputError(f"expected comma-separated numbers, got {text!r}", column=flag, value=text) from None
-    if (n is not None and values.size != n) or not np.all(np.isfinite(values)):
-        raise InputError(f"expected {n} finite comma-separated numbers, got {text!r}", column=flag, value=text)
-    return values
-
-
-def _robot(args: argparse.Namespace) -> Robot:
-    if args.cell:
-        if args.flange or args.head or args.package_dir:
-            raise InputError("--flange, --head and --package-dir go with --urdf, not --cell", column="--cell")
-        return load_cell(args.cell)
-    if not args.flange:
-        raise InputError("--urdf needs --flange FRAME", column="--flange")
-    head = load_head(args.head) if args.head else None
-    return load_robot(args.urdf, args.flange, head, package_dirs=args.package_dir)
-
-
 def edge_joint_values(robot: Robot, q: np.ndarray) -> dict[str, float]:
     """Joint name -> degrees (revolute, continuous) or millimetres (prismatic)."""
-    values = robot.joint_values(q)
-    return {name: float(v * 1e3 if kind == "prismatic" else np.rad2deg(v)) for name, kind, v in zip(robot.joint_names, robot.joint_kinds, values)}
-
-
-def _q_from_edge(robot: Robot, text: str) -> np.ndarray:
-    values = _numbers(text, len(robot.joint_names), "--q0")
-    si = np.array([v * 1e-3 if k == "prismatic" else np.deg2rad(v) for v, k in zip(values, robot.joint_kinds)])
-    return robot.q_from_joint_values(si)
+    return {name: v for name, v in zip(robot.joint_names, joint_values_edge(robot, q).values())}
 
 
 def ik_record(robot: Robot, result: IKResult) -> dict[str, Any]:
@@ -116,10 +83,10 @@ def ik_record(robot: Robot, result: IKResult) -> dict[str, Any]:
 
 def run_ik(args: argparse.Namespace) -> int:
     """Solve the IK of ``--pose``; exit status 0 when converged, 1 otherwise."""
-    robot = _robot(args)
-    pose = _numbers(args.pose, 6, "--pose")
+    robot = robot_from_args(args)
+    pose = parse_vector(args.pose, 6, "--pose")
     T_target = pose_from_xyzabc(pose[:3] * 1e-3, np.deg2rad(pose[3:]))
-    q0 = _q_from_edge(robot, args.q0) if args.q0 else robot.q_home
+    q0 = q_from_edge(robot, args.q0, "--q0") if args.q0 else robot.q_home
     if args.multi_start < 0:
         raise InputError("--multi-start must be >= 0", column="--multi-start", value=args.multi_start)
     options = IKOptions(solver=args.solver, free_spin=args.free_spin, multi_start=args.multi_start)

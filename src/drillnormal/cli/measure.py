@@ -12,8 +12,8 @@ from ..head import PaperParameters, SensorHead
 from ..io.headfile import dump_head, load_head
 from ..io.resources import nominal_head_path
 from ..io.tables import READING_COLUMNS, read_readings
-from ..normal import CylinderShape, NormalEstimate, SphereShape, estimate_normal
-from ._common import add_json_flag, print_json
+from ..normal import NormalEstimate, estimate_normal
+from ._common import add_json_flag, add_shape_args, print_json, shape_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,9 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--url", action="append", help="four sensor URLs (pyserial: /dev/ttyUSB0, socket://host:port, rfc2217://...)")
     p.add_argument("--samples", type=int, default=1, help="with --url: readings averaged per sensor")
     p.add_argument("--method", choices=("plane", "paper"), default="plane")
-    p.add_argument("--cylinder-radius-mm", type=float, help="curved panel: cylinder radius (>0 convex, <0 concave)")
-    p.add_argument("--cylinder-axis", default="1,0,0", help="cylinder axis direction in tool coordinates (default 1,0,0)")
-    p.add_argument("--sphere-radius-mm", type=float, help="curved panel: sphere radius (>0 convex, <0 concave)")
+    add_shape_args(p, "tool")
     p.add_argument("--max-residual-mm", type=float, help="fail sets whose plane-fit residual exceeds this")
     add_json_flag(p)
     p.set_defaults(func=run_normal)
@@ -44,25 +42,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _head(path: str | None) -> SensorHead:
     return load_head(path if path else nominal_head_path())
-
-
-def _shape(args: argparse.Namespace) -> CylinderShape | SphereShape | None:
-    if args.cylinder_radius_mm is not None and args.sphere_radius_mm is not None:
-        raise InputError("give --cylinder-radius-mm or --sphere-radius-mm, not both", column="--sphere-radius-mm")
-    for flag, r in (("--cylinder-radius-mm", args.cylinder_radius_mm), ("--sphere-radius-mm", args.sphere_radius_mm)):
-        if r is not None and (not np.isfinite(r) or abs(r) < 1.0):
-            raise InputError(f"radius must be a finite number of at least 1 mm in size, got {r}", column=flag, value=r)
-    if args.sphere_radius_mm is not None:
-        return SphereShape(args.sphere_radius_mm * 1e-3)
-    if args.cylinder_radius_mm is None:
-        return None
-    try:
-        axis = tuple(float(v) for v in args.cylinder_axis.split(","))
-    except ValueError:
-        axis = ()
-    if len(axis) != 3 or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) == 0:
-        raise InputError(f"expected three numbers x,y,z, got {args.cylinder_axis!r}", column="--cylinder-axis", value=args.cylinder_axis)
-    return CylinderShape(args.cylinder_radius_mm * 1e-3, axis)  # type: ignore[arg-type]
 
 
 def normal_records(est: NormalEstimate) -> list[dict[str, object]]:
@@ -88,7 +67,7 @@ def normal_records(est: NormalEstimate) -> list[dict[str, object]]:
 def run_normal(args: argparse.Namespace) -> int:
     """Run ``normal``."""
     head = _head(args.head)
-    shape = _shape(args)
+    shape = shape_from_args(args)
     max_residual = args.max_residual_mm * 1e-3 if args.max_residual_mm is not None else None
     if args.url is not None:
         if len(args.url) != 4:

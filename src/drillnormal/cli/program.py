@@ -12,13 +12,12 @@ from ..io.atomic import write_text_atomic
 from ..io.headfile import load_head
 from ..io.programfile import read_program, read_program_readings
 from ..io.tables import write_table
-from ..normal import CylinderShape, SphereShape
 from ..program.correct import CorrectionOptions, correct_program
 from ..program.export import krl_dat, rapid_module
 from ..program.records import correction_columns, correction_rows, summary
 from ..program.report import write_report
 from ..robots import load_cell
-from ._common import Progress, add_json_flag, add_quiet_flag, parse_vector, print_json
+from ._common import Progress, add_json_flag, add_quiet_flag, add_shape_args, parse_vector, print_json, shape_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,9 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-correction-deg", type=float, default=5.0, help="refuse larger corrections (default 5)")
     p.add_argument("--move-to-surface", action="store_true", help="also move the tip along the axis onto the measured surface")
     p.add_argument("--method", choices=("plane", "paper"), default="plane")
-    p.add_argument("--cylinder-radius-mm", type=float, help="curved panel: cylinder radius (>0 convex)")
-    p.add_argument("--cylinder-axis", default="1,0,0", help="cylinder axis direction in the BASE frame (default 1,0,0)")
-    p.add_argument("--sphere-radius-mm", type=float, help="curved panel: sphere radius (>0 convex)")
+    add_shape_args(p, "BASE")
     p.add_argument("--max-residual-mm", type=float, help="refuse targets whose plane-fit residual exceeds this")
     add_json_flag(p)
     add_quiet_flag(p)
@@ -60,24 +57,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.set_defaults(func=run_study_cmd)
 
 
-def _shape(args: argparse.Namespace, program) -> CylinderShape | SphereShape | None:
-    if args.cylinder_radius_mm is not None and args.sphere_radius_mm is not None:
-        raise InputError("give --cylinder-radius-mm or --sphere-radius-mm, not both", column="--sphere-radius-mm")
-    for flag, r in (("--cylinder-radius-mm", args.cylinder_radius_mm), ("--sphere-radius-mm", args.sphere_radius_mm)):
-        if r is not None and (not np.isfinite(r) or abs(r) < 1.0):
-            raise InputError(f"radius must be finite and at least 1 mm in size, got {r}", column=flag, value=r)
-    if args.sphere_radius_mm is not None:
-        return SphereShape(args.sphere_radius_mm * 1e-3)
-    if args.cylinder_radius_mm is None:
-        return None
-    axis_base = parse_vector(args.cylinder_axis, 3, "--cylinder-axis")
-    if np.linalg.norm(axis_base) == 0:
-        raise InputError("the cylinder axis must not be zero", column="--cylinder-axis", value=args.cylinder_axis)
-    # the panel axis seen from each nominal tool frame
-    R = np.array([program.pose(i).rotation for i in range(len(program))])
-    return CylinderShape(args.cylinder_radius_mm * 1e-3, np.einsum("nji,j->ni", R, axis_base / np.linalg.norm(axis_base)))
-
-
 def run_correct(args: argparse.Namespace) -> int:
     """Run ``correct``: read and check every input, correct, write atomically."""
     # read and check every input before computing or writing anything
@@ -97,7 +76,7 @@ def run_correct(args: argparse.Namespace) -> int:
         free_spin=args.free_spin,
         move_to_surface=args.move_to_surface,
         method=args.method,
-        shape=_shape(args, program),
+        shape=shape_from_args(args, np.array([program.pose(i).rotation for i in range(len(program))])),
         max_residual=args.max_residual_mm * 1e-3 if args.max_residual_mm is not None else None,
     )
     run = correct_program(robot, head, program, h, options, progress=Progress("correct", args.quiet or args.json))

@@ -19,7 +19,7 @@ from ..io.atomic import write_text_atomic
 from ..io.headfile import load_head
 from ..io.programfile import read_program, read_program_readings
 from ..program.correct import CorrectionOptions, correct_program
-from ..robots import Robot, load_cell, load_robot
+from ..robots import Robot
 from ..sensors.scene import parse_surface
 from ..spatial import xyzabc_from_pose
 from ..viz import (
@@ -35,18 +35,13 @@ from ..viz import (
     render_png,
     scene_page,
 )
-from ._common import add_json_flag, parse_vector, print_json
+from ._common import add_arm_args, add_json_flag, parse_vector, print_json, q_from_edge, robot_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``view``."""
     p = sub.add_parser("view", help="the cell in meshcat: arm, head, beams, panel, normal, correction (live, HTML or PNG)")
-    which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--cell", help="a bundled cell (see `drillnormal cells`) or a cell TOML file")
-    which.add_argument("--urdf", help="any URDF file (with --flange)")
-    p.add_argument("--flange", help="with --urdf: the frame the head is mounted on")
-    p.add_argument("--head", help="head file (TOML) replacing the cell's / the bundled nominal head")
-    p.add_argument("--package-dir", action="append", default=[], help="with --urdf: folder for package:// meshes (repeatable)")
+    add_arm_args(p, "head file (TOML) replacing the cell's / the bundled nominal head")
     p.add_argument("--q", help="configuration: one value per joint, degrees (revolute) or mm (prismatic); default: home")
     p.add_argument("--surface", help="panel in the tool frame at --q, e.g. plane:tilt_deg=4,azimuth_deg=30 or cylinder:radius_mm=800,tilt_deg=3")
     p.add_argument("--program", help="drill program CSV id,x_mm,...,c_deg (with --readings): view its correction (default options of `correct`)")
@@ -63,22 +58,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_view)
 
 
-def _robot(args: argparse.Namespace) -> Robot:
-    if args.cell:
-        if args.flange or args.package_dir:
-            raise InputError("--flange and --package-dir go with --urdf, not --cell", column="--cell")
-        return load_cell(args.cell)  # a --head must share the cell's flange-to-tool transform
-    if not args.flange:
-        raise InputError("--urdf needs --flange FRAME", column="--flange")
-    return load_robot(args.urdf, args.flange, load_head(args.head) if args.head else None, package_dirs=args.package_dir)
-
-
 def _q(robot: Robot, text: str | None) -> np.ndarray:
     if text is None:
         return robot.q_home
-    values = parse_vector(text, len(robot.joint_names), "--q")
-    si = np.array([v * 1e-3 if k == "prismatic" else np.deg2rad(v) for v, k in zip(values, robot.joint_kinds)])
-    q = robot.q_from_joint_values(si)
+    q = q_from_edge(robot, text, "--q")
     if not robot.within_limits(q, 1e-9):
         raise InputError("configuration outside the joint limits", column="--q", value=text)
     return q
@@ -163,7 +146,7 @@ def run_view(args: argparse.Namespace) -> int:
     """Run ``view``: a static page and/or PNG, or a live viewer until Ctrl-C / --duration."""
     _check_args(args)
     size = _size(args.size)
-    robot = _robot(args)
+    robot = robot_from_args(args, head_with_cell=True)
     if args.html or args.png:
         viewer = offline_viewer()
         info, title = _draw(args, robot, viewer, play=False)
