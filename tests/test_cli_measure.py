@@ -188,3 +188,21 @@ def test_normal_from_live_simulated_sensors(capsys, nominal):
 def test_normal_needs_four_urls(capsys):
     code, _, err = run(capsys, "normal", "--url", "socket://127.0.0.1:1")
     assert code == 2 and "four times" in err
+
+
+def test_normal_from_live_sensors_names_a_silent_sensor(capsys, nominal):
+    """A sensor that never answers: the set falls back to three beams, and the status says why."""
+    from drillnormal.sensors.scene import Scene
+    from drillnormal.sensors.simulator import SensorSimulator, parse_faults
+
+    scene = Scene.from_tool_spec(nominal, "plane:tilt_deg=2,azimuth_deg=0")
+    with SensorSimulator.tcp(scene, baudrate=115200, faults=parse_faults(["h2:drop=1"])) as sim:
+        argv = ["normal", "--json"]
+        for url in sim.urls:
+            argv += ["--url", url]
+        code, out, err = run(capsys, *argv)
+    assert code == 0, err
+    rec = json.loads(out)[0]
+    assert rec["sensor_status"]["h2"] == "timeout"
+    assert rec["status"] == "three_beam: h2 timeout"
+    assert rec["theta1_deg"] == pytest.approx(2.0, abs=0.05)

@@ -88,6 +88,9 @@ def run_normal(args: argparse.Namespace) -> int:
         rec.update({k: v for k, v in extra.items() if k not in rec})
         if sensor_status is not None:
             rec["sensor_status"] = {f"h{i + 1}": s for i, s in enumerate(sensor_status)}
+            for i, s in enumerate(sensor_status):  # say why a live reading is missing
+                if s != "ok":
+                    rec["status"] = str(rec["status"]).replace(f"h{i + 1} missing", f"h{i + 1} {s}")
     if args.json:
         print_json(records)
         return 0
