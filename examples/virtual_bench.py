@@ -22,10 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
-from drillnormal.bench.accuracy import BenchSettings, angle_between, crb_mean_error, run_accuracy, table_sequences
+from drillnormal.bench.accuracy import BenchSettings, crb_mean_error, run_accuracy, table_sequences
 from drillnormal.bench.virtual import InstallationErrors, Readout, VirtualHead, simulate_blocks, write_blocks_csv
 from drillnormal.calibration import calibrate
 from drillnormal.normal import estimate_normal
+from drillnormal.spatial import angle_between
 from drillnormal.surfaces import Plane
 
 

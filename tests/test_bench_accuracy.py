@@ -10,7 +10,6 @@ import pytest
 
 from drillnormal.bench.accuracy import (
     BenchSettings,
-    angle_between,
     compare_plans,
     crb_angle_covariance,
     crb_mean_error,
@@ -27,6 +26,7 @@ from drillnormal.bench.virtual import Readout
 from drillnormal.cli import main
 from drillnormal.head import nominal_paper_head
 from drillnormal.normal import estimate_normal
+from drillnormal.spatial import angle_between
 from drillnormal.surfaces import Plane
 
 SMALL = BenchSettings(trials=2, sequences=4, study_heads=1, study_eval=200)

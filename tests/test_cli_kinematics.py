@@ -68,7 +68,7 @@ def test_ik_on_any_urdf_and_unknown_frame(capsys: pytest.CaptureFixture[str]) ->
     T = robot.fk_tool(robot.q_home)
     status, data = run_json(capsys, ["ik", "--urdf", urdf, "--flange", "tool0", "--pose", pose_arg(T), "--q0", "0,-90,90,-90,-90,0", "--json"])
     assert status == 0 and data["converged"] and data["iterations"] == 0
-    assert main(["ik", "--urdf", urdf, "--flange", "nope", "--pose", "0,0,0,0,0,0"]) == 1
+    assert main(["ik", "--urdf", urdf, "--flange", "nope", "--pose", "0,0,0,0,0,0"]) == 2  # bad input: an unknown frame
     err = capsys.readouterr().err
     assert "nope" in err and "tool0" in err  # the frames that exist are listed
 

@@ -206,3 +206,31 @@ def test_normal_from_live_sensors_names_a_silent_sensor(capsys, nominal):
     assert rec["sensor_status"]["h2"] == "timeout"
     assert rec["status"] == "three_beam: h2 timeout"
     assert rec["theta1_deg"] == pytest.approx(2.0, abs=0.05)
+
+
+def test_line_numbers_count_blank_lines(capsys, tmp_path):
+    path = tmp_path / "r.csv"
+    path.write_text("\nh1_mm,h2_mm,h3_mm,h4_mm\n35,35,35,35\n\n35,oops,35,35\n")
+    code, _, err = run(capsys, "normal", "--readings", str(path))
+    assert code == 2 and "row 2 (line 5), column 'h2_mm'" in err
+
+
+@pytest.mark.parametrize("toml", ["sensor = 5\n[paper]\nangle_deg=[45,45,45,45]\nl12_mm=83\nl34_mm=83\n", "paper = 3\n", "beam = [1, 2, 3, 4]\n"])
+def test_head_sections_that_are_not_tables(capsys, tmp_path, readings_csv, toml):
+    head = tmp_path / "h.toml"
+    head.write_text(toml)
+    code, _, err = run(capsys, "normal", "--head", str(head), "--readings", readings_csv[0])
+    assert code == 2 and "must be a table" in err and "Traceback" not in err
+
+
+def test_head_name_round_trip(tmp_path, perturbed):
+    from dataclasses import replace
+
+    from drillnormal.io.headfile import dump_head
+
+    head = replace(perturbed, name='O\'Brien "fast" head')
+    dump_head(head, tmp_path / "h.toml")
+    back = load_head(tmp_path / "h.toml")
+    assert back.name == head.name
+    np.testing.assert_allclose(back.origins, head.origins, atol=1e-12)
+    np.testing.assert_allclose(back.directions, head.directions, atol=1e-14)

@@ -248,3 +248,17 @@ def test_normal_after_tilt_is_the_normal_the_tilted_axis_meets(nominal, offset):
     moved = np.rad2deg(angle_between(n, est.normal_tool[0]))
     bound = np.rad2deg(abs(offset) * np.tan(est.theta[0]) / radius)
     assert 0.3 * bound < moved < 1.05 * bound
+
+
+def test_paper_method_uses_pair_two_height():
+    """A paper-calibrated head may put pair 2's zero points at another height: distance and residual see it."""
+    from drillnormal.head import PaperParameters
+
+    p = PaperParameters(np.deg2rad([44.4, 45.3, 44.8, 45.6]), 0.0832, 0.0829, -0.0247, -0.0253)
+    head = p.to_head()
+    plane, _ = plane_from_angles(np.deg2rad([2.0, -3.0]), np.deg2rad([1.0, 4.0]), np.array([2e-3, -1e-3]))
+    h = head.readings(plane)
+    for method in ("paper", "plane"):
+        est = estimate_normal(head, h, method=method)
+        np.testing.assert_allclose(est.distance, [2e-3, -1e-3], atol=1e-12)
+        np.testing.assert_allclose(est.residual, 0.0, atol=1e-12)

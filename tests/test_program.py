@@ -15,9 +15,9 @@ from drillnormal.errors import InputError
 from drillnormal.io.programfile import POSE_COLUMNS, DrillProgram, read_program, read_program_readings
 from drillnormal.io.tables import write_table
 from drillnormal.program.correct import CorrectionOptions, correct_program
-from drillnormal.program.panel import Panel, grid_program, small_rotation, surface_in_tool_frames
+from drillnormal.program.panel import Panel, grid_program, surface_in_tool_frames
 from drillnormal.robots import load_cell
-from drillnormal.spatial import pose_from_xyzabc, rotation_from_quaternion_wxyz
+from drillnormal.spatial import pose_from_xyzabc, rotation_about, rotation_from_quaternion_wxyz
 from drillnormal.surfaces import Plane
 
 
@@ -26,12 +26,20 @@ def ur10():
     return load_cell("ur10")
 
 
+def independent_fk(robot, q):
+    """Tool pose from a model loaded straight from the URDF, the flange frame and the head's T_flange_tool."""
+    model = pin.buildModelFromUrdf(str(robot.urdf_path))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    return robot.base_placement * data.oMf[model.getFrameId(robot.flange_frame)] * robot.head.T_flange_tool
+
+
 def flat_setup(robot, tilt_deg=2.0):
     """A flat panel (a cylinder of huge radius is avoided: a real plane), CAD horizontal at z = 0.35 m,
     the real one tilted by ``tilt_deg`` about a horizontal axis through its centre."""
     panel = Panel(np.array([0.65, 0.15, 0.35]), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), 1e3)
     program = grid_program(panel, 3, 4, 0.05)
-    R = small_rotation(np.array([1.0, 2.0, 0.0]), np.deg2rad(tilt_deg))
+    R = rotation_about(np.array([1.0, 2.0, 0.0]), np.deg2rad(tilt_deg))
     n_real = R @ np.array([0.0, 0.0, 1.0])
     plane_base = Plane(panel.apex, n_real)
     Rs = np.array([program.pose(i).rotation for i in range(len(program))])
@@ -49,9 +57,9 @@ def test_corrected_axes_meet_the_true_normal_tip_fixed(ur10):
         assert np.rad2deg(np.arccos(np.clip(-z @ n_real, -1, 1))) < 1e-4
         np.testing.assert_allclose(t.T_base_tool.translation, program.xyz[i], atol=2e-6)  # the tip stays
         assert t.theta_before == pytest.approx(np.arccos(-program.pose(i).rotation[:, 2] @ n_real), abs=1e-9)
-        # independent FK from the joint values
-        T = ur10.fk_tool(t.q)
-        np.testing.assert_allclose(T.homogeneous, t.T_base_tool.homogeneous, atol=1e-12)
+        # FK from the joint values on a model built afresh from the URDF (not the solver's)
+        T = independent_fk(ur10, t.q)
+        np.testing.assert_allclose(T.homogeneous, t.T_base_tool.homogeneous, atol=1e-9)
 
 
 def test_failures_are_isolated(ur10):
@@ -135,7 +143,7 @@ def test_cli_correct_rows_verify_by_fk(tmp_path, ur10, capsys):
     assert rows[0]["note"] == "n0" and rows[0]["operator"] == "A"
     for r in rows:
         q = ur10.q_from_joint_values([np.deg2rad(float(r[c])) for c in ur10.joint_columns])
-        T = ur10.fk_tool(q)
+        T = independent_fk(ur10, q)
         T_row = pose_from_xyzabc(np.array([float(r[c]) for c in POSE_COLUMNS[:3]]) * 1e-3, np.deg2rad([float(r[c]) for c in POSE_COLUMNS[3:]]))
         assert np.linalg.norm(T.translation - T_row.translation) * 1e3 < 1e-3
         assert np.rad2deg(np.linalg.norm(pin.log3(T.rotation.T @ T_row.rotation))) < 1e-4
@@ -228,7 +236,7 @@ def test_curved_program_with_the_panel_radius(ur10):
 
     panel = Panel(np.array([0.65, 0.15, 0.35]), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), 0.5)
     program = grid_program(panel, 2, 3, 0.05)
-    R = small_rotation(np.array([0.0, 1.0, 0.0]), np.deg2rad(3.0))
+    R = rotation_about(np.array([0.0, 1.0, 0.0]), np.deg2rad(3.0))
     real = panel.moved(pin.SE3(R, panel.apex - R @ panel.apex))
     h = ur10.head.readings(surface_in_tool_frames(program, real.surface()))
     Rs = np.array([program.pose(i).rotation for i in range(len(program))])
@@ -242,3 +250,46 @@ def test_curved_program_with_the_panel_radius(ur10):
         err_plain = np.arccos(np.clip(-a.T_base_tool.rotation[:, 2] @ n, -1, 1))
         err_fit = np.arccos(np.clip(-b.T_base_tool.rotation[:, 2] @ n, -1, 1))
         assert np.rad2deg(err_fit) < 1e-4 < np.rad2deg(err_plain)
+
+
+def test_readings_must_match_the_program(ur10):
+    program, h, _, _ = flat_setup(ur10)
+    for bad in (h[:-1], np.vstack([h, h[:1]]), h[0]):
+        with pytest.raises(InputError, match="readings must be"):
+            correct_program(ur10, ur10.head, program, bad)
+
+
+def test_a_head_with_another_tool_needs_its_own_tool_frame(ur10, tmp_path, capsys):
+    """A head whose tool tip sits elsewhere: the library refuses a mismatch; the CLI rebuilds the tool frame."""
+    from dataclasses import replace
+
+    from drillnormal.io.headfile import dump_head
+
+    program, h, n_real, _ = flat_setup(ur10)
+    longer = replace(ur10.head, T_flange_tool=pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.2])), name="long-tool")
+    with pytest.raises(InputError, match="puts the tool tip elsewhere"):
+        correct_program(ur10, longer, program, h)
+    dump_head(longer, tmp_path / "long.toml")
+    p, m = write_program_files(tmp_path, program, h)
+    code = main(
+        [
+            "correct",
+            "--cell",
+            "ur10",
+            "--head",
+            str(tmp_path / "long.toml"),
+            "--program",
+            p,
+            "--readings",
+            m,
+            "--out",
+            str(tmp_path / "c.csv"),
+            "--json",
+        ]
+    )
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert code == 0 and all(r["status"] == "ok" for r in rows)
+    robot = load_cell("ur10", head=longer)
+    for r, xyz in zip(rows, program.xyz):
+        q = robot.q_from_joint_values([np.deg2rad(float(r[c])) for c in robot.joint_columns])
+        np.testing.assert_allclose(independent_fk(robot, q).translation, xyz, atol=2e-6)  # the 200 mm tip is on target

@@ -207,3 +207,24 @@ def test_every_cell_loads_from_another_folder(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "ur10 6" in proc.stdout and "kr210_track 7" in proc.stdout
+
+
+def test_fk_is_safe_to_share_between_threads() -> None:
+    import threading
+
+    robot = load_cell("ur10")
+    rng = np.random.default_rng(3)
+    qs = [robot.random_configuration(rng) for _ in range(100)]
+    expected = [robot.fk_tool(q).homogeneous for q in qs]
+    wrong = []
+
+    def work() -> None:
+        for _ in range(30):
+            wrong.extend(i for i, q in enumerate(qs) if not np.allclose(robot.fk_tool(q).homogeneous, expected[i]))
+
+    threads = [threading.Thread(target=work) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert wrong == []

@@ -300,3 +300,19 @@ def test_bench_sensors_json(capsys):
     assert row["line_limit_sets_per_s"] == pytest.approx(115200 / 120)
     assert row["shared_line_limit_sets_per_s"] == pytest.approx(115200 / 480)
     assert 0 < row["sets_per_s"] <= row["line_limit_sets_per_s"] * 1.05 and row["incomplete_sets"] == 0
+
+
+def test_a_failed_start_leaks_no_descriptors():
+    import os
+    import socket
+
+    scene = Scene.from_tool_spec(nominal_paper_head(), "plane")
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        before = len(os.listdir("/proc/self/fd"))
+        for _ in range(5):
+            with pytest.raises(InputError, match="cannot listen"):
+                SensorSimulator.tcp(scene, "127.0.0.1", port)
+        assert len(os.listdir("/proc/self/fd")) == before

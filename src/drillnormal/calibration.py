@@ -38,7 +38,7 @@ from threadpoolctl import threadpool_limits
 
 from .errors import CalibrationError, InputError, NotIdentifiable
 from .head import PaperParameters, SensorHead, nominal_paper_head
-from .io.tables import READING_COLUMNS, float_column, read_table
+from .io.tables import read_blocks
 from .normal import estimate_normal, normal_from_declinations
 from .surfaces import Plane
 
@@ -411,14 +411,5 @@ def _calibrate(data: CalibrationData, method: str, start: SensorHead | None, rej
 
 
 def read_calibration_csv(path: str) -> CalibrationData:
-    """Block data ``block_deg,azimuth_deg,h1_mm..h4_mm`` (mm, deg) as :class:`CalibrationData`."""
-    table = read_table(path, ("block_deg", "azimuth_deg", *READING_COLUMNS))
-    if len(table) == 0:
-        raise InputError("no data rows", path=path)
-    block = float_column(table, "block_deg")
-    for k, b in enumerate(block, start=1):
-        if not -60.0 < b < 60.0:
-            raise InputError(f"block angle {b:g} deg outside (-60, 60)", path=path, row=k, column="block_deg", value=b)
-    azimuth = float_column(table, "azimuth_deg")
-    h = np.column_stack([float_column(table, c, allow_missing=True) for c in READING_COLUMNS]) * 1e-3
-    return CalibrationData(np.deg2rad(block), np.deg2rad(azimuth), h)
+    """Block data ``block_deg,azimuth_deg,h1_mm..h4_mm`` (see :func:`drillnormal.io.tables.read_blocks`)."""
+    return CalibrationData(*read_blocks(path))

@@ -21,16 +21,16 @@ from .bench.virtual import InstallationErrors, Readout, VirtualHead, simulate_bl
 from .calibration import block_plane, calibrate, read_calibration_csv
 from .io.atomic import write_text_atomic
 from .io.headfile import dump_head
-from .io.programfile import POSE_COLUMNS, DrillProgram, read_program, read_program_readings
+from .io.programfile import DrillProgram, read_program, read_program_readings, write_program
 from .io.tables import READING_COLUMNS, write_table
 from .normal import CylinderShape
 from .program.correct import CorrectionOptions, CorrectionRun, correct_program
 from .program.export import krl_dat, rapid_module
-from .program.panel import Panel, grid_program, small_rotation, surface_in_tool_frames
+from .program.panel import Panel, grid_program, surface_in_tool_frames
 from .program.records import correction_columns, correction_rows, summary
 from .program.report import write_report
 from .robots import Robot, load_cell
-from .spatial import xyzabc_from_pose
+from .spatial import angle_between, rotation_about, xyzabc_from_pose
 from .surfaces import Cylinder
 from .viz import write_program_html
 
@@ -54,7 +54,7 @@ def _program_with_specials(panel: Panel) -> DrillProgram:
     """A 5 x 7 grid plus a target whose CAD orientation is 7 deg off (refused) and one out of reach."""
     grid = grid_program(panel, 5, 7, 0.04)
     T_bad = grid.pose(3)
-    T_bad = pin.SE3(T_bad.rotation @ small_rotation(np.array([1.0, 0.0, 0.0]), np.deg2rad(7.0)), T_bad.translation)
+    T_bad = pin.SE3(T_bad.rotation @ rotation_about(np.array([1.0, 0.0, 0.0]), np.deg2rad(7.0)), T_bad.translation)
     far = pin.SE3(grid.pose(0).rotation, np.array([1.9, 0.0, 0.3]))
     xyz, abc = [grid.xyz], [grid.abc]
     for T in (T_bad, far):
@@ -64,14 +64,6 @@ def _program_with_specials(panel: Panel) -> DrillProgram:
     ids = (*grid.ids, "CAD_OFF_7DEG", "FAR_AWAY")
     extra = (*grid.extra, {"row": "", "col": ""}, {"row": "", "col": ""})
     return DrillProgram(ids, np.vstack(xyz), np.vstack(abc), extra, grid.extra_columns, "demo")
-
-
-def _write_program(path: Path, program: DrillProgram) -> None:
-    rows = []
-    for i, tid in enumerate(program.ids):
-        values = [*(program.xyz[i] * 1e3), *np.rad2deg(program.abc[i])]
-        rows.append({"id": tid, **dict(zip(POSE_COLUMNS, values)), **program.extra[i]})
-    write_table(path, ["id", *POSE_COLUMNS, *program.extra_columns], rows)
 
 
 def _write_readings(path: Path, program: DrillProgram, h: np.ndarray) -> None:
@@ -91,7 +83,7 @@ def true_axis_errors(run: CorrectionRun, real: Cylinder) -> np.ndarray:
         s = real.intersect(start[None], z[None])[0]
         if np.isfinite(s):
             n = real.normal_at((start + s * z)[None])[0]
-            out[i] = np.arctan2(np.linalg.norm(np.cross(z, -n)), float(z @ -n))
+            out[i] = angle_between(z, -n)
     return out
 
 
@@ -129,7 +121,7 @@ def run_demo(folder: str | Path = "drillnormal-demo", seed: int = 2026, robot: R
     # FAR_AWAY lies beyond the arm's reach; its readings were taken on a flat fixture tilted 1 deg
     h[-1] = real_head.read(block_plane(np.deg2rad(1.0), np.deg2rad(30.0), 0.0), rng)
     files["program"], files["readings"] = folder / "program.csv", folder / "readings.csv"
-    _write_program(files["program"], program)
+    write_program(files["program"], program)
     _write_readings(files["readings"], program, h)
 
     # 3. correction, through the same files and readers as `drillnormal correct`

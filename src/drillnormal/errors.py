@@ -18,9 +18,10 @@ class InputError(DrillNormalError, ValueError):
 
     Attributes:
         path: the file concerned, or ``None`` for in-memory data.
-        row: 1-based data row (the header is not counted), or ``None``.
+        row: 1-based data row (the header and blank lines not counted), or ``None``.
         column: the column or key concerned, or ``None``.
         value: the offending value, or ``None``.
+        line: the row's line in the file (default ``row + 1``: a header and no blank lines).
     """
 
     def __init__(
@@ -31,16 +32,18 @@ class InputError(DrillNormalError, ValueError):
         row: int | None = None,
         column: str | None = None,
         value: object = None,
+        line: int | None = None,
     ) -> None:
         self.path = path
         self.row = row
+        self.line = line if line is not None or row is None else row + 1
         self.column = column
         self.value = value
         where = []
         if path is not None:
             where.append(str(path))
         if row is not None:
-            where.append(f"row {row} (line {row + 1})")
+            where.append(f"row {row} (line {self.line})")
         if column is not None:
             where.append(f"column {column!r}")
         prefix = ", ".join(where)

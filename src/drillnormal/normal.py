@@ -145,9 +145,9 @@ def normal_after_tilt(shape: Shape, distance: float, normal_tool: np.ndarray, it
     """The normal where the *tilted* tool axis meets a known-radius skin, the tip held fixed.
 
     :func:`estimate_normal` gives the normal where the current axis meets the skin. When the
-    tip is a distance ``d`` off the skin, tilting about the tip by :math:`\theta` moves the
-    piercing point by about :math:`d\tan\theta`, where the normal differs by
-    :math:`d\tan\theta/R`. This fixed-point iteration on the fitted surface (a contraction
+    tip is a distance ``d`` off the skin, tilting about the tip by :math:`\\theta` moves the
+    piercing point by about :math:`d\\tan\\theta`, where the normal differs by
+    :math:`d\\tan\\theta/R`. This fixed-point iteration on the fitted surface (a contraction
     by about :math:`d/R`) returns the normal that the tilted axis really meets.
 
     Args:
@@ -258,7 +258,7 @@ def _paper(head: SensorHead, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     t2 = np.arctan2(h4 * s[3] - h3 * s[2], p.l34 - h3 * c[2] - h4 * c[3])
     # where each pair's surface line crosses the tool axis (x = 0, resp. y = 0)
     a12 = p.zero_z + h1 * s[0] + np.tan(t1) * (p.l12 / 2 - h1 * c[0])
-    a34 = p.zero_z + h3 * s[2] + np.tan(t2) * (p.l34 / 2 - h3 * c[2])
+    a34 = p.z34 + h3 * s[2] + np.tan(t2) * (p.l34 / 2 - h3 * c[2])
     return np.stack([t1, t2], axis=1), np.stack([a12, a34], axis=1)
 
 

@@ -111,7 +111,7 @@ def target_pose(
     return TargetPose(
         T_base_tool=T_base_tool * T_tool_target,
         T_tool_target=T_tool_target,
-        tilt=float(np.arctan2(np.hypot(n[0], n[1]), -n[2])),
+        tilt=tilt_angle(n),
         shift=shift,
         free_spin=bool(free_spin),
     )

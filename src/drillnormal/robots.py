@@ -34,6 +34,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
+from .head import SensorHead
 from .io.headfile import load_head
 from .io.resources import nominal_head_path, robots_dir
 from .robots_urdf import TOOL_FRAME, Robot, joint_kind, load_robot
@@ -208,8 +209,12 @@ def cell_names() -> tuple[str, ...]:
     return tuple(c.name for c in list_cells())
 
 
-def load_cell(cell: str | Path | CellDescription) -> Robot:
-    """A bundled cell by name, a cell TOML file by path, or a parsed description -> :class:`Robot`."""
+def load_cell(cell: str | Path | CellDescription, head: SensorHead | None = None) -> Robot:
+    """A bundled cell by name, a cell TOML file by path, or a parsed description -> :class:`Robot`.
+
+    ``head`` replaces the cell's head (e.g. a calibrated one); the ``tool`` frame is then built
+    from *its* ``T_flange_tool``.
+    """
     if isinstance(cell, CellDescription):
         desc = cell
     elif Path(cell).suffix == ".toml" and Path(cell).is_file():
@@ -219,7 +224,7 @@ def load_cell(cell: str | Path | CellDescription) -> Robot:
         if str(cell) not in cells:
             raise InputError(f"unknown cell {cell!r}; cells: {', '.join(cells)}", column="cell", value=str(cell))
         desc = cells[str(cell)]
-    head = load_head(desc.head_path)
+    head = head if head is not None else load_head(desc.head_path)
     return load_robot(
         desc.urdf_path,
         desc.flange,

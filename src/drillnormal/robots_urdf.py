@@ -8,6 +8,7 @@ continuous (two coordinates cos/sin in Pinocchio: nq != nv) or prismatic. The ce
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -71,10 +72,10 @@ class Robot:
     joint_kinds: tuple[str, ...]
     q_home: np.ndarray
     description: str = ""
-    _fk_data: pin.Data = field(init=False, repr=False)
+    _local: threading.local = field(init=False, repr=False)  # one pin.Data per thread for fk_frame
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_fk_data", self.model.createData())
+        object.__setattr__(self, "_local", threading.local())
         self.q_home.setflags(write=False)
 
     @property
@@ -130,8 +131,11 @@ class Robot:
     def fk_frame(self, q: np.ndarray, frame: int | str) -> pin.SE3:
         """Pose of a frame (index or name) in the base frame at ``q``, a copy."""
         fid = self.frame_id(frame) if isinstance(frame, str) else int(frame)
-        pin.forwardKinematics(self.model, self._fk_data, np.asarray(q, dtype=float))
-        return pin.updateFramePlacement(self.model, self._fk_data, fid).copy()
+        data = getattr(self._local, "data", None)
+        if data is None:  # Robot objects are shared (caches, threads): FK data are per thread
+            data = self._local.data = self.model.createData()
+        pin.forwardKinematics(self.model, data, np.asarray(q, dtype=float))
+        return pin.updateFramePlacement(self.model, data, fid).copy()
 
     def frame_id(self, name: str) -> int:
         """Index of a frame by name; :class:`FrameNotFound` lists the frames that exist."""

@@ -14,9 +14,11 @@ import pinocchio as pin
 
 __all__ = [
     "abc_from_rotation",
+    "angle_between",
     "minimal_rotation",
     "pose_from_xyzabc",
     "quaternion_wxyz",
+    "rotation_about",
     "rotation_from_abc",
     "rotation_from_quaternion_wxyz",
     "xyzabc_from_pose",
@@ -68,7 +70,7 @@ def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
     Rotates about :math:`a \\times b` by :math:`\\operatorname{atan2}(|a\\times b|, a\\cdot b)`.
     For opposite vectors any axis perpendicular to ``a`` is minimal; the one
-    closest to the x axis is used.
+    perpendicular to ``a`` and to the coordinate axis least aligned with ``a`` is used.
     """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -84,3 +86,19 @@ def minimal_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         axis = pin.skew(a) @ e
         s = np.sqrt(axis @ axis)
     return pin.exp3(axis / s * angle)
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle [rad] between vectors ``(..., 3)``, accurate for tiny angles.
+
+    .. math:: \\angle(a, b) = \\operatorname{atan2}(|a \\times b|, a \\cdot b)
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
+
+
+def rotation_about(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by ``angle`` [rad] about ``axis`` (any length): :math:`\\exp(\\theta\\,\\hat u)`."""
+    axis = np.asarray(axis, dtype=float)
+    return pin.exp3(axis / np.linalg.norm(axis) * float(angle))

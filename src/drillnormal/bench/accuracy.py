@@ -29,6 +29,7 @@ from ..calibration import CalibrationResult, calibrate
 from ..errors import NotIdentifiable
 from ..head import SensorHead, nominal_paper_head
 from ..normal import CylinderShape, estimate_normal
+from ..spatial import angle_between
 from ..surfaces import Cylinder, Plane, Surface
 from .virtual import PLANS, InstallationErrors, Readout, VirtualHead, simulate_blocks
 
@@ -37,7 +38,6 @@ __all__ = [
     "AccuracyReport",
     "BenchSettings",
     "MethodFigures",
-    "angle_between",
     "compare_plans",
     "crb_angle_covariance",
     "crb_mean_error",
@@ -128,11 +128,6 @@ class AccuracyReport:
     budget: tuple[dict[str, Any], ...] = ()
     height: tuple[dict[str, Any], ...] = ()
     averaging: tuple[dict[str, Any], ...] = ()
-
-
-def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle [rad] between unit vectors ``(..., 3)``, accurate for tiny angles."""
-    return np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1))
 
 
 def random_poses(rng: np.random.Generator, n: int, max_tilt: float) -> np.ndarray:

@@ -23,9 +23,10 @@ import pinocchio as pin
 from ..io.tables import write_table
 from ..normal import CylinderShape
 from ..program.correct import CorrectionOptions, correct_program
-from ..program.panel import Panel, grid_program, small_rotation, surface_in_tool_frames
+from ..program.panel import Panel, grid_program, surface_in_tool_frames
 from ..program.records import correction_columns, correction_rows
 from ..robots import Robot, load_cell
+from ..spatial import rotation_about
 from .virtual import Readout
 
 __all__ = ["bench_correct", "demo_panel", "displaced"]
@@ -40,7 +41,7 @@ def demo_panel() -> Panel:
 
 def displaced(panel: Panel, angle: float = np.deg2rad(2.0), offset: float = 2e-3) -> Panel:
     """The real panel: turned by ``angle`` about a horizontal axis through its apex, lifted ``offset``."""
-    R = small_rotation(np.array([1.0, 1.0, 0.0]), angle)
+    R = rotation_about(np.array([1.0, 1.0, 0.0]), angle)
     return panel.moved(pin.SE3(R, panel.apex - R @ panel.apex + offset * panel.outward))
 
 
@@ -67,8 +68,7 @@ def _workload(robot: Robot, n: int, rng: np.random.Generator):
 
 def _take(program, h, shape, n: int):
     """The first ``n`` targets of a workload."""
-    sub = type(program)(program.ids[:n], program.xyz[:n], program.abc[:n], program.extra[:n], program.extra_columns, program.path)
-    return sub, h[:n], shape.take(np.arange(n))
+    return program.take(slice(0, n)), h[:n], shape.take(np.arange(n))
 
 
 def _library(robot: Robot, program, h, shape, folder: Path) -> dict[str, float]:

@@ -19,12 +19,12 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from ..calibration import CalibrationData, block_plane
 from ..errors import InputError
 from ..head import PaperParameters, SensorHead, SensorModel, nominal_paper_head
-from ..io.tables import write_table
+from ..io.tables import BLOCK_COLUMNS, write_blocks
+from ..spatial import rotation_about
 from ..surfaces import Surface
 
 __all__ = [
@@ -40,13 +40,6 @@ __all__ = [
     "simulate_blocks",
     "write_blocks_csv",
 ]
-
-BLOCK_COLUMNS = ("block_deg", "azimuth_deg", "h1_mm", "h2_mm", "h3_mm", "h4_mm")
-
-
-def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
-    axis = np.asarray(axis, dtype=float)
-    return pin.exp3(axis / np.linalg.norm(axis) * angle)
 
 
 def _magnitude(rng: np.random.Generator, size: float, n: int) -> np.ndarray:
@@ -124,8 +117,8 @@ class InstallationErrors:
         o, d = head.origins.copy(), head.directions.copy()
         for i in range(4):
             side = np.cross(d[i], [0.0, 0.0, 1.0])  # horizontal, normal to the beam's plane
-            d[i] = _rot(np.cross(d[i], side), self.out_of_plane[i]) @ d[i]
-        Rz = _rot(np.array([0.0, 0.0, 1.0]), self.disk)
+            d[i] = rotation_about(np.cross(d[i], side), self.out_of_plane[i]) @ d[i]
+        Rz = rotation_about(np.array([0.0, 0.0, 1.0]), self.disk)
         o = (o + self.origins) @ Rz.T
         return head.with_beams(o, d @ Rz.T, name=name)
 
@@ -401,7 +394,4 @@ def simulate_blocks(
 
 def write_blocks_csv(path: str | os.PathLike[str], data: CalibrationData) -> None:
     """Write block data as ``block_deg,azimuth_deg,h1_mm..h4_mm`` (empty cell = no reading)."""
-    b, a = np.rad2deg(data.block), np.rad2deg(data.azimuth)
-    h = data.h * 1e3
-    rows = ({"block_deg": float(b[k]), "azimuth_deg": float(a[k]), **{f"h{i + 1}_mm": float(h[k, i]) for i in range(4)}} for k in range(len(b)))
-    write_table(path, BLOCK_COLUMNS, rows)
+    write_blocks(path, data.block, data.azimuth, data.h)

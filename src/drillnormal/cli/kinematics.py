@@ -67,7 +67,8 @@ def ik_record(robot: Robot, result: IKResult) -> dict[str, Any]:
     return {
         "cell": robot.name,
         "converged": result.converged,
-        "q": edge_joint_values(robot, result.q),
+        "q": edge_joint_values(robot, result.q),  # joint name -> deg | mm (the issue's form)
+        "joints": joint_values_edge(robot, result.q),  # <joint>_deg | <joint>_mm (the files' form)
         "position_error_mm": result.position_error * 1e3,
         "orientation_error_deg": float(np.rad2deg(result.orientation_error)),
         "iterations": result.iterations,

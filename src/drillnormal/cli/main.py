@@ -7,7 +7,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from ..errors import CalibrationError, DrillNormalError, InputError
+from ..errors import CalibrationError, DrillNormalError, FrameNotFound, InputError
 
 # Command modules, each with ``register(subparsers)``; a module whose optional
 # dependencies are missing is skipped by the parser, not by the user.
@@ -53,7 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         status = args.func(args)
-    except (InputError, CalibrationError) as exc:
+    except (InputError, CalibrationError, FrameNotFound) as exc:
         print(f"drillnormal {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except DrillNormalError as exc:

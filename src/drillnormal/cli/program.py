@@ -60,8 +60,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_correct(args: argparse.Namespace) -> int:
     """Run ``correct``: read and check every input, correct, write atomically."""
     # read and check every input before computing or writing anything
-    robot = load_cell(args.cell)
-    head = load_head(args.head) if args.head else robot.head
+    head = load_head(args.head) if args.head else None
+    robot = load_cell(args.cell, head=head)  # the tool frame comes from the head in use
+    head = robot.head
     if head is None:
         raise InputError(f"cell {args.cell!r} has no sensor head; give --head", column="--head")
     program = read_program(args.program)

@@ -202,8 +202,8 @@ def run_align(args: argparse.Namespace) -> int:
     if args.robot != "ideal":
         from ..robots import load_cell
 
-        robot = load_cell(args.robot)
-        head = robot.head if args.head is None and robot.head is not None else head
+        robot = load_cell(args.robot, head=head if args.head else None)  # tool frame from the head in use
+        head = robot.head if robot.head is not None else head
         q0 = robot.q_home
         T0 = robot.fk_tool(q0)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TextIO
@@ -12,29 +12,26 @@ from typing import TextIO
 __all__ = ["atomic_open", "write_text_atomic"]
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike[str], newline: str | None = None) -> Iterator[TextIO]:
     """A text file to write into; it replaces ``path`` only when the block ends without error.
 
-    The data go to a temporary file beside the target, which is renamed over it (``os.replace``
-    is atomic on one file system) with the usual permissions (0666 less the umask).
+    The data go to a temporary file beside the target (created with the usual permissions,
+    0666 less the umask), are flushed to disk, and the file is renamed over the target
+    (``os.replace`` is atomic on one file system).
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent if str(path.parent) else ".")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline=newline) as f:
             yield f
-        os.chmod(tmp, 0o666 & ~_umask())
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        if tmp.exists():
+            tmp.unlink()
         raise
 
 

@@ -30,6 +30,7 @@ Unknown keys are refused, with the key named.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
@@ -58,7 +59,9 @@ _PAPER = {"angle_deg", "l12_mm", "l34_mm", "zero_z_mm", "zero_z34_mm"}
 _BEAM = {"origin_mm", "direction"}
 
 
-def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str, path: str | None) -> None:
+def _check_keys(table: Any, allowed: set[str], where: str, path: str | None) -> None:
+    if not isinstance(table, Mapping):
+        raise HeadError(f"{where} must be a table, got {table!r}", path=path, column=where, value=table)
     for key in table:
         if key not in allowed:
             raise HeadError(
@@ -141,7 +144,7 @@ def load_head(path: str | os.PathLike[str]) -> SensorHead:
         raise HeadError("file not found", path=path) from None
     except tomllib.TOMLDecodeError as exc:
         raise HeadError(f"not valid TOML: {exc}", path=path) from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError) as exc:
         raise HeadError(f"cannot read: {exc}", path=path) from None
     if not data:
         raise HeadError("empty head file", path=path)
@@ -161,7 +164,7 @@ def head_to_toml(head: SensorHead, comment: str = "", paper: bool | None = None)
     s = head.sensor
     T = head.T_flange_tool
     lines += [
-        f"name = {head.name!r}".replace("'", '"'),
+        f"name = {json.dumps(head.name)}",
         "",
         "[sensor]",
         f"range_min_mm = {_fmt(s.range_min * 1e3)}",

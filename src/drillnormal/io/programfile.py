@@ -16,9 +16,9 @@ import pinocchio as pin
 
 from ..errors import InputError
 from ..spatial import pose_from_xyzabc
-from .tables import READING_COLUMNS, Table, float_column, read_readings, read_table
+from .tables import READING_COLUMNS, Table, float_column, read_readings, read_table, write_table
 
-__all__ = ["POSE_COLUMNS", "PROGRAM_COLUMNS", "DrillProgram", "read_program", "read_program_readings"]
+__all__ = ["POSE_COLUMNS", "PROGRAM_COLUMNS", "DrillProgram", "read_program", "read_program_readings", "write_program"]
 
 POSE_COLUMNS = ("x_mm", "y_mm", "z_mm", "a_deg", "b_deg", "c_deg")
 PROGRAM_COLUMNS = ("id", *POSE_COLUMNS)
@@ -43,6 +43,7 @@ class DrillProgram:
     extra: tuple[dict[str, str], ...]
     extra_columns: tuple[str, ...]
     path: str = ""
+    lines: tuple[int, ...] = ()  #: file line of each target, when read from a file
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -54,15 +55,23 @@ class DrillProgram:
     def poses(self) -> list[pin.SE3]:
         return [self.pose(i) for i in range(len(self))]
 
+    def take(self, index: np.ndarray | slice) -> DrillProgram:
+        """The program of a subset of the targets (indices or a slice), in that order."""
+        idx = np.arange(len(self))[index]
+        lines = tuple(self.lines[i] for i in idx) if self.lines else ()
+        return DrillProgram(
+            tuple(self.ids[i] for i in idx), self.xyz[idx], self.abc[idx], tuple(self.extra[i] for i in idx), self.extra_columns, self.path, lines
+        )
+
 
 def _ids(table: Table) -> tuple[str, ...]:
     ids = table.column("id")
     seen: dict[str, int] = {}
     for k, v in enumerate(ids, start=1):
         if v == "":
-            raise InputError("empty id", path=table.path, row=k, column="id")
+            raise InputError("empty id", **table.at(k), column="id")
         if v in seen:
-            raise InputError(f"duplicate id {v!r} (also row {seen[v]})", path=table.path, row=k, column="id", value=v)
+            raise InputError(f"duplicate id {v!r} (also row {seen[v]})", **table.at(k), column="id", value=v)
         seen[v] = k
     return tuple(ids)
 
@@ -75,7 +84,16 @@ def read_program(path: str | os.PathLike[str]) -> DrillProgram:
     ids = _ids(table)
     values = np.column_stack([float_column(table, c) for c in POSE_COLUMNS])
     extra_cols = table.extra_columns(PROGRAM_COLUMNS)
-    return DrillProgram(ids, values[:, :3] * 1e-3, np.deg2rad(values[:, 3:]), tuple(table.records(extra_cols)), extra_cols, str(path))
+    return DrillProgram(ids, values[:, :3] * 1e-3, np.deg2rad(values[:, 3:]), tuple(table.records(extra_cols)), extra_cols, str(path), table.lines)
+
+
+def write_program(path: str | os.PathLike[str], program: DrillProgram) -> None:
+    """Write a drill program (``id,x_mm..c_deg`` and its extra columns), atomically."""
+    rows = []
+    for i, tid in enumerate(program.ids):
+        values = [*(program.xyz[i] * 1e3), *np.rad2deg(program.abc[i])]
+        rows.append({"id": tid, **dict(zip(POSE_COLUMNS, values)), **program.extra[i]})
+    write_table(path, [*PROGRAM_COLUMNS, *program.extra_columns], rows)
 
 
 def read_program_readings(path: str | os.PathLike[str], program: DrillProgram) -> tuple[np.ndarray, tuple[dict[str, str], ...], tuple[str, ...]]:
@@ -89,9 +107,10 @@ def read_program_readings(path: str | os.PathLike[str], program: DrillProgram) -
         raise InputError("missing column id (readings for a program are matched by id)", path=str(path), column="id")
     ids = _ids(table)
     where = {v: k for k, v in enumerate(ids)}
+    known = set(program.ids)
     for k, v in enumerate(ids, start=1):
-        if v not in set(program.ids):
-            raise InputError(f"id {v!r} is not in the program {program.path}", path=str(path), row=k, column="id", value=v)
+        if v not in known:
+            raise InputError(f"id {v!r} is not in the program {program.path}", **table.at(k), column="id", value=v)
     missing = [v for v in program.ids if v not in where]
     if missing:
         k = program.ids.index(missing[0]) + 1
@@ -99,6 +118,7 @@ def read_program_readings(path: str | os.PathLike[str], program: DrillProgram) -
             f"target {missing[0]!r} has no readings in {path}" + (f" ({len(missing)} targets lack readings)" if len(missing) > 1 else ""),
             path=program.path,
             row=k,
+            line=program.lines[k - 1] if program.lines else None,
             column="id",
             value=missing[0],
         )

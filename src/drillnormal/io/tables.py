@@ -20,11 +20,14 @@ from ..errors import InputError
 from .atomic import atomic_open
 
 __all__ = [
+    "BLOCK_COLUMNS",
     "READING_COLUMNS",
     "Table",
     "float_column",
+    "read_blocks",
     "read_readings",
     "read_table",
+    "write_blocks",
     "write_table",
 ]
 
@@ -38,9 +41,15 @@ class Table:
     path: str
     columns: tuple[str, ...]
     rows: tuple[tuple[str, ...], ...]
+    lines: tuple[int, ...] = ()  #: the file line of each row (blank lines are skipped)
 
     def __len__(self) -> int:
         return len(self.rows)
+
+    def at(self, row: int) -> dict[str, object]:
+        """``path``, ``row`` and ``line`` of a 1-based data row, for :class:`InputError`."""
+        line = self.lines[row - 1] if self.lines else row + 1
+        return {"path": self.path, "row": row, "line": line}
 
     def column(self, name: str) -> list[str]:
         i = self.columns.index(name)
@@ -62,12 +71,16 @@ def read_table(path: str | os.PathLike[str], required: Sequence[str]) -> Table:
     path = str(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
-            lines = list(csv.reader(f))
+            reader = csv.reader(f)
+            lines, numbers = [], []
+            for ln in reader:
+                if any(cell.strip() for cell in ln):
+                    lines.append(ln)
+                    numbers.append(reader.line_num)
     except FileNotFoundError:
         raise InputError("file not found", path=path) from None
     except (IsADirectoryError, PermissionError, UnicodeDecodeError, csv.Error) as exc:
         raise InputError(f"cannot read as CSV: {exc}", path=path) from None
-    lines = [ln for ln in lines if any(cell.strip() for cell in ln)]
     if not lines:
         raise InputError("empty file (a header row is needed: " + ",".join(required) + ")", path=path)
     header = tuple(c.strip() for c in lines[0])
@@ -84,9 +97,9 @@ def read_table(path: str | os.PathLike[str], required: Sequence[str]) -> Table:
     rows = []
     for k, ln in enumerate(lines[1:], start=1):
         if len(ln) != len(header):
-            raise InputError(f"has {len(ln)} fields, the header has {len(header)}", path=path, row=k)
+            raise InputError(f"has {len(ln)} fields, the header has {len(header)}", path=path, row=k, line=numbers[k])
         rows.append(tuple(cell.strip() for cell in ln))
-    return Table(path, header, tuple(rows))
+    return Table(path, header, tuple(rows), tuple(numbers[1:]))
 
 
 def float_column(table: Table, name: str, *, allow_missing: bool = False) -> np.ndarray:
@@ -95,15 +108,15 @@ def float_column(table: Table, name: str, *, allow_missing: bool = False) -> np.
     for k, text in enumerate(table.column(name), start=1):
         if text == "" or text.lower() == "nan":
             if not allow_missing:
-                raise InputError("empty cell; a number is needed", path=table.path, row=k, column=name, value=text)
+                raise InputError("empty cell; a number is needed", **table.at(k), column=name, value=text)
             out[k - 1] = math.nan
             continue
         try:
             value = float(text)
         except ValueError:
-            raise InputError(f"{text!r} is not a number", path=table.path, row=k, column=name, value=text) from None
+            raise InputError(f"{text!r} is not a number", **table.at(k), column=name, value=text) from None
         if not math.isfinite(value):
-            raise InputError(f"{text!r} is not a finite number", path=table.path, row=k, column=name, value=text)
+            raise InputError(f"{text!r} is not a finite number", **table.at(k), column=name, value=text)
         out[k - 1] = value
     return out
 
@@ -115,6 +128,24 @@ def read_readings(path: str | os.PathLike[str]) -> tuple[np.ndarray, Table]:
         raise InputError("no data rows", path=str(path))
     h = np.column_stack([float_column(table, c, allow_missing=True) for c in READING_COLUMNS]) * 1e-3
     return h, table
+
+
+BLOCK_COLUMNS = ("block_deg", "azimuth_deg", *READING_COLUMNS)
+
+
+def read_blocks(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Calibration data ``block_deg,azimuth_deg,h1_mm..h4_mm`` as block tilts [rad],
+    azimuths [rad] and readings ``(M, 4)`` [m] (NaN = the spot is not on the block)."""
+    table = read_table(path, BLOCK_COLUMNS)
+    if len(table) == 0:
+        raise InputError("no data rows", path=str(path))
+    block = float_column(table, "block_deg")
+    for k, b in enumerate(block, start=1):
+        if not -60.0 < b < 60.0:
+            raise InputError(f"block angle {b:g} deg outside (-60, 60)", **table.at(k), column="block_deg", value=b)
+    azimuth = float_column(table, "azimuth_deg")
+    h = np.column_stack([float_column(table, c, allow_missing=True) for c in READING_COLUMNS]) * 1e-3
+    return np.deg2rad(block), np.deg2rad(azimuth), h
 
 
 def _cell(value: object) -> str:
@@ -132,3 +163,12 @@ def write_table(path: str | os.PathLike[str], columns: Sequence[str], rows: Iter
         w.writerow(columns)
         for row in rows:
             w.writerow([_cell(row.get(c)) for c in columns])
+
+
+def write_blocks(path: str | os.PathLike[str], block: np.ndarray, azimuth: np.ndarray, h: np.ndarray) -> None:
+    """Write calibration data (tilts and azimuths [rad], readings [m]) as ``block_deg,azimuth_deg,h1_mm..h4_mm``."""
+    b, a, hm = np.rad2deg(block), np.rad2deg(azimuth), np.asarray(h) * 1e3
+    rows = (
+        {"block_deg": float(b[k]), "azimuth_deg": float(a[k]), **{c: float(hm[k, i]) for i, c in enumerate(READING_COLUMNS)}} for k in range(len(b))
+    )
+    write_table(path, BLOCK_COLUMNS, rows)

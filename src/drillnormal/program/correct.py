@@ -20,12 +20,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from ..errors import InputError
 from ..head import SensorHead
 from ..ik import IKOptions, IKResult, IKSolver
 from ..io.programfile import DrillProgram
 from ..normal import CylinderShape, NormalEstimate, SphereShape, estimate_normal, normal_after_tilt
 from ..posture import target_pose
 from ..robots import Robot
+from ..spatial import angle_between
 
 __all__ = ["STATUSES", "CorrectionOptions", "CorrectionRun", "TargetCorrection", "correct_program"]
 
@@ -119,13 +121,6 @@ class CorrectionRun:
         return out
 
 
-def _axis_angle(T: pin.SE3, normal_base: np.ndarray) -> float:
-    """Angle [rad] between the tool z axis of ``T`` and ``-normal_base``."""
-    z = T.rotation[:, 2]
-    c = pin.skew(z) @ normal_base
-    return float(np.arctan2(np.sqrt(c @ c), -float(z @ normal_base)))
-
-
 def _failure(res: IKResult) -> str:
     reason = res.reason or "iteration_cap"
     detail = f"IK: {reason}"
@@ -144,6 +139,16 @@ def correct_program(
 ) -> CorrectionRun:
     """Correct every target of ``program`` from its readings ``h`` ``(N, 4)`` [m]."""
     options = options or CorrectionOptions()
+    h = np.asarray(h, dtype=float)
+    if h.shape != (len(program), 4):
+        raise InputError(f"readings must be ({len(program)}, 4) for {len(program)} targets, got {h.shape}", column="h")
+    if not head.T_flange_tool.isApprox(robot.T_flange_tool, 1e-12):
+        raise InputError(
+            f"head {head.name!r} puts the tool tip elsewhere than the robot's tool frame "
+            f"(T_flange_tool {head.T_flange_tool.translation * 1e3} mm vs {robot.T_flange_tool.translation * 1e3} mm); "
+            "load the cell with this head (load_cell(cell, head=...))",
+            column="head",
+        )
     ik_options = options.ik if options.ik.free_spin == options.free_spin else _with_free_spin(options.ik, options.free_spin)
     solver = IKSolver(robot, ik_options)
     nominal_solver = IKSolver(robot, _with_free_spin(ik_options, False))
@@ -210,14 +215,14 @@ def _correct_one(
 
     if not est.ok[i]:
         return failed("no_normal", est.status[i])
-    if est.theta[i] > options.max_correction:
-        return failed("refused", f"correction {np.rad2deg(est.theta[i]):.3f} deg exceeds the limit {np.rad2deg(options.max_correction):.3f} deg")
     distance = float(est.distance[i]) if options.move_to_surface else None
     normal_tool = est.normal_tool[i]
     if options.shape is not None and not options.move_to_surface:
         # the tip stays off the skin: aim at the normal the tilted axis will really meet
         normal_tool = normal_after_tilt(options.shape.take(np.array([i])), float(est.distance[i]), normal_tool)
     target = target_pose(T_nom, normal_tool, distance=distance, free_spin=options.free_spin)
+    if target.tilt > options.max_correction:
+        return failed("refused", f"correction {np.rad2deg(target.tilt):.3f} deg exceeds the limit {np.rad2deg(options.max_correction):.3f} deg")
     res = solver.solve(target.T_base_tool, q_nominal if q_nominal is not None else q_prev)
     iterations += res.iterations
     if not res.converged:
@@ -228,7 +233,7 @@ def _correct_one(
         reason="",
         T_base_tool=res.T_base_tool,
         q=res.q,
-        theta_after=_axis_angle(res.T_base_tool, normal_base),
+        theta_after=float(angle_between(res.T_base_tool.rotation[:, 2], -normal_base)),
         position_error=res.position_error,
         orientation_error=res.orientation_error,
         iterations=iterations,

@@ -50,7 +50,7 @@ def _skipped(run: CorrectionRun, comment: str) -> list[str]:
 
 def krl_dat(run: CorrectionRun, robot: Robot, module: str = "drill_corrected") -> str:
     """A KRL data list with one E6POS and one E6AXIS per corrected target."""
-    ok = [t for t in run.targets if t.ok]
+    ok = [t for t in run.targets if t.ok and t.T_base_tool is not None and t.q is not None]
     names = _names([t.id for t in ok], "P", 23)
     lines = [
         "&ACCESS RVP",
@@ -63,7 +63,6 @@ def krl_dat(run: CorrectionRun, robot: Robot, module: str = "drill_corrected") -
     ]
     lines += _skipped(run, ";")
     for t, name in zip(ok, names):
-        assert t.T_base_tool is not None and t.q is not None
         xyz, abc = xyzabc_from_pose(t.T_base_tool)
         x, y, z = xyz * 1e3
         a, b, c = np.rad2deg(abc)
@@ -94,7 +93,7 @@ def _cf(angle_deg: float) -> int:
 
 def rapid_module(run: CorrectionRun, robot: Robot, module: str = "DrillCorrected") -> str:
     """A RAPID module with one robtarget and one jointtarget per corrected target."""
-    ok = [t for t in run.targets if t.ok]
+    ok = [t for t in run.targets if t.ok and t.T_base_tool is not None and t.q is not None]
     names = _names([t.id for t in ok], "p", 31)
     lines = [
         f"MODULE {module}",
@@ -105,7 +104,6 @@ def rapid_module(run: CorrectionRun, robot: Robot, module: str = "DrillCorrected
     ]
     lines += _skipped(run, "  !")
     for t, name in zip(ok, names):
-        assert t.T_base_tool is not None and t.q is not None
         x, y, z = t.T_base_tool.translation * 1e3
         w, qx, qy, qz = quaternion_wxyz(t.T_base_tool.rotation)
         rot, ext = _joints(robot, t.q)

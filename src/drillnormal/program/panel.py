@@ -18,7 +18,7 @@ from ..io.programfile import DrillProgram
 from ..spatial import abc_from_rotation
 from ..surfaces import Cylinder
 
-__all__ = ["Panel", "grid_program", "small_rotation", "surface_in_tool_frames"]
+__all__ = ["Panel", "grid_program", "surface_in_tool_frames"]
 
 
 @dataclass(frozen=True)
@@ -91,9 +91,3 @@ def surface_in_tool_frames(program: DrillProgram, surface_base: Cylinder) -> Cyl
     point_tool = np.einsum("nji,nj->ni", R, surface_base.axis_point - program.xyz)
     axis_tool = np.einsum("nji,j->ni", R, surface_base.axis)
     return Cylinder(point_tool, axis_tool, float(surface_base.radius), surface_base.convex)
-
-
-def small_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation of ``angle`` [rad] about ``axis`` (for assembly errors)."""
-    axis = np.asarray(axis, dtype=float)
-    return pin.exp3(axis / np.linalg.norm(axis) * angle)

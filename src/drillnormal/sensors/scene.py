@@ -30,6 +30,7 @@ import pinocchio as pin
 from ..errors import InputError
 from ..head import SensorHead
 from ..normal import CylinderShape, SphereShape
+from ..posture import tilt_angle
 from ..spatial import minimal_rotation
 from ..surfaces import Cylinder, Plane, Sphere, Surface
 
@@ -156,7 +157,7 @@ def axis_point_normal(surface_tool: Surface) -> tuple[np.ndarray, np.ndarray]:
 def true_theta(surface_tool: Surface) -> float:
     """The misalignment θ [rad]: angle between the outward normal at the tool-axis point and -z."""
     _, n = axis_point_normal(surface_tool)
-    return float(np.arctan2(np.hypot(n[0], n[1]), -n[2])) if np.all(np.isfinite(n)) else float("nan")
+    return tilt_angle(n) if np.all(np.isfinite(n)) else float("nan")
 
 
 class Scene:

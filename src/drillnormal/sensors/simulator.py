@@ -236,7 +236,12 @@ class VirtualSensor:
             self._queue.extend([kind] * count)
 
     def start(self) -> VirtualSensor:
-        self._port.up()
+        """Open the port and start serving; on failure the sensor's resources are freed."""
+        try:
+            self._port.up()
+        except BaseException:
+            self.close()
+            raise
         self._thread = threading.Thread(target=self._run, name=f"drillnormal-sim-{self.name}", daemon=True)
         self._thread.start()
         return self
