@@ -89,7 +89,16 @@ def test_single_height_correlation_is_reported(paper_measured_head, rng):
     two = calibrate(blocks(paper_measured_head, heights=(-3e-3, 3e-3), repeats=5, sigma=6e-6, rng=rng), "paper")
     rho_one, rho_two = one.correlation[0, 4], two.correlation[0, 4]
     assert rho_one < -0.85 and abs(rho_two) < abs(rho_one)
-    assert any("two flange heights" in note for note in one.notes)
+    assert any("second flange height" in note for note in one.notes)
+
+
+def test_unseparated_angle_and_spacing_are_reported(rng):
+    """Blocks all centred at the same reading: the angle and the spacing move together (rho -> -1)."""
+    from drillnormal.bench.virtual import InstallationErrors, VirtualHead, simulate_blocks
+
+    head = VirtualHead.build(InstallationErrors.random(rng))
+    res = calibrate(simulate_blocks(head, "paper", rng), "paper")
+    assert any("not separately identified" in note for note in res.notes)
 
 
 def true_full_parameters(start: SensorHead, true: SensorHead) -> np.ndarray:

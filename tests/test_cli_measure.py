@@ -234,3 +234,41 @@ def test_head_name_round_trip(tmp_path, perturbed):
     assert back.name == head.name
     np.testing.assert_allclose(back.origins, head.origins, atol=1e-12)
     np.testing.assert_allclose(back.directions, head.directions, atol=1e-14)
+
+
+def test_more_bad_inputs_are_named(capsys, tmp_path, readings_csv):
+    head = tmp_path / "h.toml"
+    head.write_text("[[beam]]\norigin_mm=[-41.5,0,-24.7]\ndirection=[0,0,-1]\n" + "[[beam]]\norigin_mm=[41.5,0,-24.7]\ndirection=[-1,0,1]\n" * 3)
+    code, _, err = run(capsys, "normal", "--head", str(head), "--readings", readings_csv[0])
+    assert code == 2 and "toward the workpiece" in err and "h.toml" in err
+    path = tmp_path / "u.csv"
+    path.write_text("h1_mm,h2_mm,h3_mm,h4_mm\n3_5,35,35,35\n")
+    code, _, err = run(capsys, "normal", "--readings", str(path))
+    assert code == 2 and "'3_5' is not a number" in err
+    for flags, needle in (
+        (["--cylinder-radius-mm", "500", "--cylinder-axis", "0,0,1"], "across the tool axis"),
+        (["--sphere-radius-mm", "1"], "at least 50 mm"),
+        (["--max-residual-mm", "-1"], "must be a finite number > 0"),
+        (["--samples", "4"], "--samples goes with --url"),
+    ):
+        code, _, err = run(capsys, "normal", "--readings", readings_csv[0], *flags)
+        assert code == 2 and needle in err, (flags, err)
+
+
+def test_outputs_never_overwrite_inputs(capsys, tmp_path, paper_measured_head):
+    rows = [
+        [b, a, *(paper_measured_head.readings(block_plane(np.deg2rad(b), np.deg2rad(a), 0.0)) * 1e3)] for b in (0, 5, 10, 15, 20) for a in (0, 90)
+    ]
+    data = write_csv(tmp_path / "b.csv", ["block_deg", "azimuth_deg", "h1_mm", "h2_mm", "h3_mm", "h4_mm"], rows)
+    before = (tmp_path / "b.csv").read_text()
+    code, _, err = run(capsys, "calibrate", "--data", data, "--out", data)
+    assert code == 2 and "would overwrite an input" in err
+    assert (tmp_path / "b.csv").read_text() == before
+    code, _, err = run(capsys, "calibrate", "--data", data, "--out", str(tmp_path / "nope" / "c.toml"))
+    assert code == 2 and "does not exist" in err and ".tmp" not in err
+
+
+def test_negative_comma_lists_need_no_equals_sign(capsys):
+    code, out, err = run(capsys, "ik", "--cell", "ur10", "--pose", "-600,200,400,0,180,0", "--json")
+    assert code in (0, 1) and "expected one argument" not in err
+    assert json.loads(out)["cell"] == "ur10"

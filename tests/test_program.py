@@ -293,3 +293,17 @@ def test_a_head_with_another_tool_needs_its_own_tool_frame(ur10, tmp_path, capsy
     for r, xyz in zip(rows, program.xyz):
         q = robot.q_from_joint_values([np.deg2rad(float(r[c])) for c in robot.joint_columns])
         np.testing.assert_allclose(independent_fk(robot, q).translation, xyz, atol=2e-6)  # the 200 mm tip is on target
+
+
+def test_cli_correct_checks_every_output_before_writing(tmp_path, ur10, capsys):
+    program, h, _, _ = flat_setup(ur10)
+    p, m = write_program_files(tmp_path, program, h)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    for extra, needle in ((["--report", str(blocker)], "not a folder"), (["--out", p], "would overwrite an input")):
+        out = tmp_path / "c.csv"
+        argv = ["correct", "--cell", "ur10", "--program", p, "--readings", m, "--out", str(out), *extra]
+        code = main(argv)
+        err = capsys.readouterr().err
+        assert code == 2 and needle in err
+        assert not out.exists()

@@ -113,3 +113,10 @@ def test_demo_end_to_end(tmp_path, capsys):
     assert truth["calibrated_full"]["mean"] < 0.03 < truth["nominal_head"]["mean"]
     for key in ("corrected", "krl", "rapid", "head", "blocks", "report", "view"):
         assert (tmp_path / "demo" / res["files"][key].split("/demo/")[-1]).exists()
+
+
+@pytest.mark.parametrize("flags", [["--n", "0"], ["--n", "-5"], ["--n", "50", "--baseline-n", "0"]])
+def test_bench_correct_refuses_empty_workloads(capsys, flags):
+    code = main(["bench", "correct", *flags])
+    err = capsys.readouterr().err
+    assert code == 2 and "need n >= 10" in err and "Traceback" not in err

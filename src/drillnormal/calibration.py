@@ -39,7 +39,7 @@ from threadpoolctl import threadpool_limits
 from .errors import CalibrationError, InputError, NotIdentifiable
 from .head import PaperParameters, SensorHead, nominal_paper_head
 from .io.tables import read_blocks
-from .normal import estimate_normal, normal_from_declinations
+from .normal import estimate_normal, normal_from_declinations, pair_declinations
 from .surfaces import Plane
 
 __all__ = ["CalibrationData", "CalibrationResult", "block_normal", "block_plane", "calibrate", "read_calibration_csv"]
@@ -48,6 +48,7 @@ _PAIRS = ((0, 1), (2, 3))
 _OUTLIER_SIGMAS = 6.0
 _MAX_CONDITION_FULL = 1e4  # two-height plans give ~3e2..1e3, single-height ones ~1e6
 _WEAK_CONDITION_FULL = 1.5e3  # above this, heights that barely vary: say so in the notes
+_UNSEPARATED_CORRELATION = 0.99  # beyond this an angle and its spacing are not separately identified
 
 
 def block_normal(block: np.ndarray, azimuth: np.ndarray) -> np.ndarray:
@@ -262,7 +263,10 @@ def _refuse_unidentifiable(method: str, cond: float, unident: tuple[str, ...]) -
         raise NotIdentifiable(
             f"the data leave {len(unident)} parameter combination(s) unidentifiable: {'; '.join(unident)}",
             parameters=list(unident),
-            missing=["blocks at more tilts and azimuths, and at two flange heights"],
+            missing=[
+                "blocks seen by all four beams at once" if method == "full" else "blocks at more distinct tilts",
+                "tilts at several azimuths (0/90/180/270 deg) and at two flange heights",
+            ],
         )
 
 
@@ -326,6 +330,51 @@ def calibrate(data: CalibrationData, method: str = "paper", start: SensorHead | 
         return _calibrate(data, method, start, reject_outliers)
 
 
+def _paper_correlation(model: _Model, corr: np.ndarray, stderr: np.ndarray) -> list[str]:
+    """Notes on angles and spacings the blocks hardly tell apart.
+
+    Not a refusal: the normals depend on the combination the data do fix (the paper's own
+    single-height plan reaches rho ~ -0.996 with normals good to ~0.1 deg), but the angles
+    and spacings themselves are then not to be trusted individually.
+    """
+    notes = []
+    for a, l_name in ((0, 4), (1, 4), (2, 5), (3, 5)):
+        rho = corr[a, l_name]
+        if abs(rho) > _UNSEPARATED_CORRELATION:
+            notes.append(
+                f"{model.names[a]} and {model.names[l_name]} are not separately identified (rho = {rho:+.4f}, "
+                f"{model.names[a]} +- {np.rad2deg(stderr[a]):.3f} deg): the normals stay usable, the two values do not; "
+                "add each block at a second flange height 6-10 mm away, or turned by 180 deg (negative tilts)"
+            )
+        elif abs(rho) > 0.9:
+            notes.append(
+                f"{model.names[a]} and {model.names[l_name]} are strongly correlated (rho = {rho:+.2f}): the data fix their "
+                "combination better than each (the normals suffer less than the standard errors suggest); blocks turned by "
+                "180 deg (negative tilts) or at a second flange height separate them"
+            )
+    return notes
+
+
+def _verify_on_flat_block(head: SensorHead, data: CalibrationData, method: str) -> dict[str, float]:
+    """Theta [rad] the calibrated head computes on the 0 deg block (ideally 0): from the plane fit
+    (the paper's formula for the paper method) where three or more beams see it, else from each
+    pair that does."""
+    zero = data.block == 0.0
+    out: dict[str, float] = {"n": float(np.sum(zero))}
+    if not np.any(zero):
+        return out
+    h = data.h[zero]
+    theta = estimate_normal(head, h, method="paper" if method == "paper" else "plane").theta
+    pairs = np.abs(pair_declinations(head, h))
+    with np.errstate(invalid="ignore"):
+        pair_theta = np.where(np.isnan(pairs[:, 0]), pairs[:, 1], np.where(np.isnan(pairs[:, 1]), pairs[:, 0], np.hypot(pairs[:, 0], pairs[:, 1])))
+    theta = np.where(np.isfinite(theta), theta, pair_theta)
+    if np.any(np.isfinite(theta)):
+        out["mean_theta"] = float(np.nanmean(theta))
+        out["max_theta"] = float(np.nanmax(theta))
+    return out
+
+
 def _calibrate(data: CalibrationData, method: str, start: SensorHead | None, reject_outliers: bool) -> CalibrationResult:
     if method not in ("paper", "full"):
         raise InputError(f"unknown calibration method {method!r}; use 'paper' or 'full'", column="method", value=method)
@@ -337,7 +386,12 @@ def _calibrate(data: CalibrationData, method: str, start: SensorHead | None, rej
             both = valid[:, i] & valid[:, j]
             valid[:, i] &= both
             valid[:, j] &= both
-    keep = valid.sum(axis=1) >= (2 if method == "paper" else 3)
+    keep = valid.sum(axis=1) >= 2  # one redundant reading per row once its height is fitted
+    if not np.any(keep):
+        raise CalibrationError(
+            "no row has two readings in range on its block" + (" for one pair" if method == "paper" else ""),
+            ["rows where both sensors of a pair (or more) see the block, inside the 20-50 mm range"],
+        )
     data, valid = data.subset(keep), valid[keep]
     _check_identifiable(data, valid, method)
     normals = block_normal(data.block, data.azimuth)
@@ -379,19 +433,8 @@ def _calibrate(data: CalibrationData, method: str, start: SensorHead | None, rej
             "measure each block at two flange heights a few mm apart"
         )
     if method == "paper":
-        for a, l_name in ((0, 4), (1, 4), (2, 5), (3, 5)):
-            rho = corr[a, l_name]
-            if abs(rho) > 0.9:
-                notes.append(
-                    f"{model.names[a]} and {model.names[l_name]} are strongly correlated (rho = {rho:+.2f}): "
-                    "measure each block at two flange heights a few mm apart"
-                )
-    zero = used.block == 0.0
-    verification: dict[str, float] = {"n": float(np.sum(zero))}
-    if np.any(zero):
-        est = estimate_normal(head, used.h[zero], method="paper" if method == "paper" else "plane")
-        verification["mean_theta"] = float(np.nanmean(est.theta))
-        verification["max_theta"] = float(np.nanmax(est.theta))
+        notes += _paper_correlation(model, corr, stderr)
+    verification = _verify_on_flat_block(head, used, method)
     return CalibrationResult(
         head=head,
         method=method,

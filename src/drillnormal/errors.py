@@ -34,6 +34,7 @@ class InputError(DrillNormalError, ValueError):
         value: object = None,
         line: int | None = None,
     ) -> None:
+        self.message = message
         self.path = path
         self.row = row
         self.line = line if line is not None or row is None else row + 1

@@ -66,8 +66,8 @@ class SensorModel:
     def __post_init__(self) -> None:
         if not 0.0 <= self.range_min < self.range_max:
             raise HeadError(
-                f"sensor range must satisfy 0 <= min < max, got [{self.range_min}, {self.range_max}] m",
-                column="sensor",
+                f"sensor range must satisfy 0 <= min < max, got [{self.range_min * 1e3:g}, {self.range_max * 1e3:g}] mm",
+                column="sensor.range_min_mm/range_max_mm",
             )
         if self.resolution < 0.0 or self.accuracy < 0.0:
             raise HeadError("sensor resolution and accuracy must be >= 0", column="sensor")
@@ -187,8 +187,16 @@ class SensorHead:
         norms = np.linalg.norm(d, axis=1)
         if np.any(norms < 1e-9) or not np.all(np.isfinite(d)) or not np.all(np.isfinite(o)):
             raise HeadError("beam directions must be finite and non-zero", column="beam.direction")
+        d = d / norms[:, None]
+        if np.any(d[:, 2] <= 0.0):
+            away = [int(i) + 1 for i in np.flatnonzero(d[:, 2] <= 0)]
+            raise HeadError(
+                f"every beam must point toward the workpiece (+z of the tool frame); beam(s) {away} do not",
+                column="beam.direction",
+                value=d.tolist(),
+            )
         object.__setattr__(self, "origins", o)
-        object.__setattr__(self, "directions", _frozen(d / norms[:, None]))
+        object.__setattr__(self, "directions", _frozen(d))
         object.__setattr__(self, "T_flange_tool", pin.SE3(self.T_flange_tool))
 
     def with_beams(self, origins: np.ndarray, directions: np.ndarray, name: str | None = None) -> SensorHead:

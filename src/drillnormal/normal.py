@@ -44,6 +44,7 @@ __all__ = [
     "estimate_normal",
     "normal_after_tilt",
     "normal_from_declinations",
+    "pair_declinations",
 ]
 
 _IRLS_ITERATIONS = 4
@@ -139,6 +140,20 @@ def declinations_from_normal(normal_tool: np.ndarray) -> tuple[np.ndarray, np.nd
     theta2 = np.arctan2(n[..., 1], up)
     theta = np.arctan2(np.hypot(n[..., 0], n[..., 1]), up)
     return theta1, theta2, theta
+
+
+def pair_declinations(head: SensorHead, h: np.ndarray) -> np.ndarray:
+    """Each pair's own declination ``(N, 2)`` [rad] from its two spots: the slope of the line
+    through them, :math:`\\theta_1 = \\operatorname{atan2}(z_2 - z_1, x_2 - x_1)` and
+    :math:`\\theta_2` likewise with P3, P4 and y; NaN where a pair lacks a reading.
+
+    For beams in their nominal planes this is the paper's closed form; it needs no third beam.
+    """
+    h = np.atleast_2d(np.asarray(h, dtype=float))
+    q = head.spots(np.where(head.in_range(h), h, np.nan))
+    t1 = np.arctan2(q[:, 1, 2] - q[:, 0, 2], q[:, 1, 0] - q[:, 0, 0])
+    t2 = np.arctan2(q[:, 3, 2] - q[:, 2, 2], q[:, 3, 1] - q[:, 2, 1])
+    return np.stack([t1, t2], axis=1)
 
 
 def normal_after_tilt(shape: Shape, distance: float, normal_tool: np.ndarray, iterations: int = 4) -> np.ndarray:
@@ -295,8 +310,13 @@ def estimate_normal(
     params, r_h = _plane_fit(head, h, used)
     label = "plane"
     if shape is not None:
-        params, r_h = _shape_fit(head, h, used, shape, params)
+        with np.errstate(invalid="ignore", divide="ignore"):  # a skin that misses a beam gives NaN; handled below
+            params, r_h = _shape_fit(head, h, used, shape, params)
         label = f"plane+{'cylinder' if isinstance(shape, CylinderShape) else 'sphere'}"
+        misfit = usable & ~np.all(np.isfinite(r_h), axis=1)  # the fitted skin misses a used beam
+        for i in np.flatnonzero(misfit):
+            status[i] = f"failed: the {label.split('+')[1]} of the given radius does not fit the readings"
+        usable &= ~misfit
     theta12 = np.arctan(params[:, 1:3])
     distance = params[:, 0]
     with np.errstate(invalid="ignore"):

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ..errors import InputError
 from ..io.tables import write_table
 from ..normal import CylinderShape
 from ..program.correct import CorrectionOptions, correct_program
@@ -111,6 +112,10 @@ def _baseline(robot: Robot, program, h, shape) -> dict[str, float]:
 
 def bench_correct(n: int = 10_000, baseline_n: int = 500, seed: int = 0, cell: str = "ur10") -> dict[str, object]:
     """Run the benchmark; returns figures (ms, s) and ratios."""
+    if n < 10 or baseline_n < 1:
+        raise InputError(
+            f"need n >= 10 and baseline_n >= 1, got n = {n}, baseline_n = {baseline_n}", column="--n/--baseline-n", value=(n, baseline_n)
+        )
     robot = load_cell(cell)
     rng = np.random.default_rng(seed)
     workload = _workload(robot, n, rng)

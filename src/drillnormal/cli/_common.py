@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -110,6 +111,9 @@ def q_from_edge(robot: Any, text: str, flag: str) -> np.ndarray:
     return robot.q_from_joint_values(si)
 
 
+MIN_RADIUS_MM = 50.0  #: smallest panel radius accepted: a few times the spot spacing
+
+
 def add_shape_args(parser: Any, axis_frame: str) -> None:
     """Flags of a known-radius panel (curved-panel normal)."""
     parser.add_argument("--cylinder-radius-mm", type=float, help="curved panel: cylinder radius (>0 convex, <0 concave)")
@@ -130,8 +134,10 @@ def shape_from_args(args: Any, rotations: np.ndarray | None = None) -> Any:
     if args.cylinder_radius_mm is not None and args.sphere_radius_mm is not None:
         raise InputError("give --cylinder-radius-mm or --sphere-radius-mm, not both", column="--sphere-radius-mm")
     for flag, r in (("--cylinder-radius-mm", args.cylinder_radius_mm), ("--sphere-radius-mm", args.sphere_radius_mm)):
-        if r is not None and (not np.isfinite(r) or abs(r) < 1.0):
-            raise InputError(f"radius must be finite and at least 1 mm in size, got {r}", column=flag, value=r)
+        if r is not None and (not np.isfinite(r) or abs(r) < MIN_RADIUS_MM):
+            raise InputError(
+                f"radius must be finite and at least {MIN_RADIUS_MM:g} mm in size (the head spans ~35 mm), got {r}", column=flag, value=r
+            )
     if args.sphere_radius_mm is not None:
         return SphereShape(args.sphere_radius_mm * 1e-3)
     if args.cylinder_radius_mm is None:
@@ -140,6 +146,44 @@ def shape_from_args(args: Any, rotations: np.ndarray | None = None) -> Any:
     if np.linalg.norm(axis) == 0:
         raise InputError("the cylinder axis must not be zero", column="--cylinder-axis", value=args.cylinder_axis)
     axis = axis / np.linalg.norm(axis)
+    if rotations is None and abs(axis[2]) > 0.9:
+        raise InputError(
+            "the cylinder axis must lie across the tool axis (a panel seen square-on has its axis in the tool x-y plane)",
+            column="--cylinder-axis",
+            value=args.cylinder_axis,
+        )
     if rotations is not None:
         axis = np.einsum("nji,j->ni", rotations, axis)
     return CylinderShape(args.cylinder_radius_mm * 1e-3, axis)
+
+
+def check_outputs(inputs: Sequence[str | None], outputs: Sequence[str | None], folders: Sequence[str | None] = ()) -> None:
+    """Before anything is written: every output's folder exists, no output overwrites an input,
+    and a report folder is a folder (or can be made in an existing one)."""
+    from pathlib import Path
+
+    from ..errors import InputError
+
+    given = [Path(p).resolve() for p in inputs if p]
+    for p in outputs:
+        if not p:
+            continue
+        target = Path(p).resolve()
+        if not target.parent.is_dir():
+            raise InputError("the folder to write into does not exist", path=p)
+        if target in given:
+            raise InputError("would overwrite an input file; choose another output", path=p)
+        if target.is_dir():
+            raise InputError("is a folder, not a file", path=p)
+    for p in folders:
+        if p and (Path(p).exists() and not Path(p).is_dir() or not Path(p).resolve().parent.is_dir()):
+            raise InputError("not a folder (or its parent folder does not exist)", path=p)
+
+
+def positive(value: float | None, flag: str) -> float | None:
+    """A finite positive number (or None)."""
+    from ..errors import InputError
+
+    if value is not None and not (np.isfinite(value) and value > 0):
+        raise InputError(f"must be a finite number > 0, got {value}", column=flag, value=value)
+    return value

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 import numpy as np
 
@@ -13,7 +14,7 @@ from ..io.headfile import dump_head, load_head
 from ..io.resources import nominal_head_path
 from ..io.tables import READING_COLUMNS, read_readings
 from ..normal import NormalEstimate, estimate_normal
-from ._common import add_json_flag, add_shape_args, print_json, shape_from_args
+from ._common import add_json_flag, add_shape_args, check_outputs, positive, print_json, shape_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -68,6 +69,17 @@ def run_normal(args: argparse.Namespace) -> int:
     """Run ``normal``."""
     head = _head(args.head)
     shape = shape_from_args(args)
+    positive(args.max_residual_mm, "--max-residual-mm")
+    if args.samples != 1 and args.url is None:
+        raise InputError("--samples goes with --url (live sensors)", column="--samples", value=args.samples)
+    if args.samples < 1:
+        raise InputError("must be >= 1", column="--samples", value=args.samples)
+    if args.method == "paper" and head.paper is None:
+        print(
+            f"drillnormal normal: warning: head {head.name!r} has no paper parameters; the paper method uses the beams' "
+            "projections on their nominal planes, which ignores out-of-plane errors (use --method plane)",
+            file=sys.stderr,
+        )
     max_residual = args.max_residual_mm * 1e-3 if args.max_residual_mm is not None else None
     if args.url is not None:
         if len(args.url) != 4:
@@ -76,7 +88,7 @@ def run_normal(args: argparse.Namespace) -> int:
 
         reading = read_set(args.url, samples=args.samples)
         h = np.asarray(reading.h, dtype=float)[None, :]
-        carried: list[dict[str, str]] = [{"t_s": str(reading.t_s)}]
+        carried: list[dict[str, object]] = [{"t_s": float(reading.t_s)}]
         sensor_status = list(reading.status)
     else:
         h, table = read_readings(args.readings)
@@ -159,6 +171,7 @@ def calibration_record(res: CalibrationResult, out: str) -> dict[str, object]:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """Run ``calibrate``."""
+    check_outputs([args.data, args.head], [args.out])
     start = _head(args.head)
     data = read_calibration_csv(args.data)
     res = calibrate(data, method=args.method, start=start, reject_outliers=not args.keep_outliers)

@@ -17,7 +17,7 @@ from ..program.export import krl_dat, rapid_module
 from ..program.records import correction_columns, correction_rows, summary
 from ..program.report import write_report
 from ..robots import load_cell
-from ._common import Progress, add_json_flag, add_quiet_flag, add_shape_args, parse_vector, print_json, shape_from_args
+from ._common import Progress, add_json_flag, add_quiet_flag, add_shape_args, check_outputs, parse_vector, positive, print_json, shape_from_args
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,9 +69,8 @@ def run_correct(args: argparse.Namespace) -> int:
     h, reading_extra, reading_extra_cols = read_program_readings(args.readings, program)
     if not 0.0 < args.max_correction_deg <= 90.0:
         raise InputError("must lie in (0, 90] deg", column="--max-correction-deg", value=args.max_correction_deg)
-    for path in (args.out, args.krl, args.rapid):
-        if path and not Path(path).resolve().parent.is_dir():
-            raise InputError("folder does not exist", path=path)
+    check_outputs([args.program, args.readings, args.head], [args.out, args.krl, args.rapid], [args.report])
+    positive(args.max_residual_mm, "--max-residual-mm")
     options = CorrectionOptions(
         max_correction=float(np.deg2rad(args.max_correction_deg)),
         free_spin=args.free_spin,

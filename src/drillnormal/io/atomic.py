@@ -9,6 +9,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TextIO
 
+from ..errors import InputError
+
 __all__ = ["atomic_open", "write_text_atomic"]
 
 
@@ -21,6 +23,8 @@ def atomic_open(path: str | os.PathLike[str], newline: str | None = None) -> Ite
     (``os.replace`` is atomic on one file system).
     """
     path = Path(path)
+    if not path.parent.resolve().is_dir():
+        raise InputError("the folder to write into does not exist", path=str(path))
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
     try:

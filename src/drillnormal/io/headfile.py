@@ -94,6 +94,15 @@ def _number(table: Mapping[str, Any], key: str, where: str, path: str | None, de
 
 def head_from_dict(data: Mapping[str, Any], path: str | None = None) -> SensorHead:
     """Build a :class:`SensorHead` from a parsed head file (mm, deg)."""
+    try:
+        return _head_from_dict(data, path)
+    except HeadError as exc:
+        if exc.path is not None or path is None:
+            raise
+        raise HeadError(exc.message, path=path, column=exc.column, value=exc.value) from None
+
+
+def _head_from_dict(data: Mapping[str, Any], path: str | None) -> SensorHead:
     _check_keys(data, _TOP, "top level", path)
     sensor_t = data.get("sensor", {})
     _check_keys(sensor_t, _SENSOR, "sensor", path)

@@ -106,12 +106,14 @@ def float_column(table: Table, name: str, *, allow_missing: bool = False) -> np.
     """A numeric column in the file's units; empty or ``nan`` cells are NaN when allowed."""
     out = np.empty(len(table))
     for k, text in enumerate(table.column(name), start=1):
-        if text == "" or text.lower() == "nan":
+        if text == "" or text.lower() in ("nan", "-nan", "+nan"):
             if not allow_missing:
                 raise InputError("empty cell; a number is needed", **table.at(k), column=name, value=text)
             out[k - 1] = math.nan
             continue
         try:
+            if "_" in text:  # Python reads "3_5" as 35; a data file does not mean that
+                raise ValueError(text)
             value = float(text)
         except ValueError:
             raise InputError(f"{text!r} is not a number", **table.at(k), column=name, value=text) from None
