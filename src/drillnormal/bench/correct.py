@@ -5,8 +5,8 @@ The workload is a synthetic fuselage panel in front of the UR10 cell with a squa
 the sensors' noise and resolution. Measured in the same run:
 
 - the library path (one vectorized normal call, warm-started IK, rows, atomic CSV write), on
-  the first ``n / 10`` targets and on all ``n``, to show the time is linear in ``n`` (wall-clock
-  and process CPU time, the latter immune to other load on the machine);
+  every tenth target and on all ``n``, to show the time is linear in ``n`` (wall-clock and
+  process CPU time, the latter immune to other load on the machine);
 - a baseline on a subset: normals one set at a time and IK cold-started from the home
   configuration for every target.
 """
@@ -72,6 +72,12 @@ def _take(program, h, shape, n: int):
     return program.take(slice(0, n)), h[:n], shape.take(np.arange(n))
 
 
+def _every(program, h, shape, k: int):
+    """Every ``k``-th target: a sample of the same panel, for the linearity check."""
+    idx = np.arange(0, len(program), k)
+    return program.take(idx), h[idx], shape.take(idx)
+
+
 def _library(robot: Robot, program, h, shape, folder: Path) -> dict[str, float]:
     n = len(program)
     t0, c0 = time.perf_counter(), time.process_time()
@@ -120,7 +126,8 @@ def bench_correct(n: int = 10_000, baseline_n: int = 500, seed: int = 0, cell: s
     rng = np.random.default_rng(seed)
     workload = _workload(robot, n, rng)
     with tempfile.TemporaryDirectory() as tmp:
-        small = _library(robot, *_take(*workload, max(n // 10, 1)), Path(tmp))
+        _library(robot, *_take(*workload, 10), Path(tmp))  # untimed warm-up (first calls, caches)
+        small = _library(robot, *_every(*workload, 10), Path(tmp))
         full = _library(robot, *workload, Path(tmp))
     base = _baseline(robot, *_take(*workload, min(baseline_n, n)))
     return {

@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
         f"(CPU {res['cpu_per_target_ms']:.3f} ms; target <= 1 ms), ok {100 * res['ok_rate']:.1f}%"
     )
     print(
-        f"  linearity: first {lin['n_small']} targets at {lin['per_target_ms_small']:.3f} ms/target; ratio per target full/small "
+        f"  linearity: every 10th target ({lin['n_small']}) at {lin['per_target_ms_small']:.3f} ms/target; ratio per target full/small "
         f"{lin['ratio_per_target_full_to_small']:.2f} (CPU {lin['cpu_ratio_per_target_full_to_small']:.2f})"
     )
     print(f"  baseline ({base['what']}): {base['per_target_ms']:.3f} ms/target over {base['n']}; speed-up {res['speedup_vs_baseline']:.1f}x")
