@@ -23,7 +23,7 @@ def main() -> None:
     program = grid_program(panel, 3, 4, 0.05)
     real = displaced(panel).surface()
     h = Readout.from_sensor(robot.head.sensor).read(robot.head.readings(surface_in_tool_frames(program, real)), robot.head.sensor, rng)
-    R = np.array([program.pose(i).rotation for i in range(len(program))])
+    R = program.rotations()
     shape = CylinderShape(RADIUS, np.einsum("nji,j->ni", R, panel.axis))  # the panel axis in each tool frame
     run = correct_program(robot, robot.head, program, h, CorrectionOptions(shape=shape))
     errors = np.rad2deg(true_axis_errors(run, real))

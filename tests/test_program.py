@@ -42,7 +42,7 @@ def flat_setup(robot, tilt_deg=2.0):
     R = rotation_about(np.array([1.0, 2.0, 0.0]), np.deg2rad(tilt_deg))
     n_real = R @ np.array([0.0, 0.0, 1.0])
     plane_base = Plane(panel.apex, n_real)
-    Rs = np.array([program.pose(i).rotation for i in range(len(program))])
+    Rs = program.rotations()
     plane_tool = Plane(np.einsum("nji,nj->ni", Rs, panel.apex - program.xyz), np.einsum("nji,j->ni", Rs, n_real))
     h = robot.head.readings(plane_tool)
     return program, h, n_real, plane_base
@@ -239,7 +239,7 @@ def test_curved_program_with_the_panel_radius(ur10):
     R = rotation_about(np.array([0.0, 1.0, 0.0]), np.deg2rad(3.0))
     real = panel.moved(pin.SE3(R, panel.apex - R @ panel.apex))
     h = ur10.head.readings(surface_in_tool_frames(program, real.surface()))
-    Rs = np.array([program.pose(i).rotation for i in range(len(program))])
+    Rs = program.rotations()
     shape = CylinderShape(0.5, np.einsum("nji,j->ni", Rs, real.axis))
     plain = correct_program(ur10, ur10.head, program, h)
     fitted = correct_program(ur10, ur10.head, program, h, CorrectionOptions(shape=shape))

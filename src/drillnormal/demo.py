@@ -127,7 +127,7 @@ def run_demo(folder: str | Path = "drillnormal-demo", seed: int = 2026, robot: R
     # 3. correction, through the same files and readers as `drillnormal correct`
     program = read_program(files["program"])
     h, reading_extra, reading_cols = read_program_readings(files["readings"], program)
-    R = np.array([program.pose(i).rotation for i in range(len(program))])
+    R = program.rotations()
     shape = CylinderShape(RADIUS, np.einsum("nji,j->ni", R, panel.axis))
     options = CorrectionOptions(shape=shape)
     run = correct_program(robot, cal.head, program, h, options)

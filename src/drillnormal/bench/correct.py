@@ -62,7 +62,7 @@ def _workload(robot: Robot, n: int, rng: np.random.Generator):
     h = Readout.from_sensor(robot.head.sensor).read(
         robot.head.readings(surface_in_tool_frames(program, displaced(demo_panel()).surface())), robot.head.sensor, rng
     )
-    R = np.array([program.pose(i).rotation for i in range(n)])
+    R = program.rotations()
     shape = CylinderShape(RADIUS, np.einsum("nji,j->ni", R, demo_panel().axis))
     return program, h, shape
 

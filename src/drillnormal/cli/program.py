@@ -76,7 +76,7 @@ def run_correct(args: argparse.Namespace) -> int:
         free_spin=args.free_spin,
         move_to_surface=args.move_to_surface,
         method=args.method,
-        shape=shape_from_args(args, np.array([program.pose(i).rotation for i in range(len(program))])),
+        shape=shape_from_args(args, program.rotations()),
         max_residual=args.max_residual_mm * 1e-3 if args.max_residual_mm is not None else None,
     )
     run = correct_program(robot, head, program, h, options, progress=Progress("correct", args.quiet or args.json))

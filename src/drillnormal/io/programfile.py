@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InputError
-from ..spatial import pose_from_xyzabc
+from ..spatial import pose_from_xyzabc, rotation_from_abc
 from .tables import READING_COLUMNS, Table, float_column, read_readings, read_table, write_table
 
 __all__ = ["POSE_COLUMNS", "PROGRAM_COLUMNS", "DrillProgram", "read_program", "read_program_readings", "write_program"]
@@ -54,6 +54,11 @@ class DrillProgram:
 
     def poses(self) -> list[pin.SE3]:
         return [self.pose(i) for i in range(len(self))]
+
+    def rotations(self) -> np.ndarray:
+        """Tool orientations ``(N, 3, 3)`` in the base frame (a base-frame vector ``v`` is
+        ``R_i^T v`` in tool frame ``i``: ``np.einsum("nji,j->ni", R, v)``)."""
+        return np.array([rotation_from_abc(*a) for a in self.abc]).reshape(-1, 3, 3)
 
     def take(self, index: np.ndarray | slice) -> DrillProgram:
         """The program of a subset of the targets (indices or a slice), in that order."""

@@ -44,13 +44,18 @@ def _joints(robot: Robot, q: np.ndarray) -> tuple[list[float], list[float]]:
     return rot, ext
 
 
+def _exported(run: CorrectionRun) -> list:
+    """The targets an export writes: the corrected ones (with a pose and joint values)."""
+    return [t for t in run.targets if t.ok and t.T_base_tool is not None and t.q is not None]
+
+
 def _skipped(run: CorrectionRun, comment: str) -> list[str]:
     return [f"{comment} not exported: {t.id} ({t.status}: {t.reason})" for t in run.targets if not t.ok]
 
 
 def krl_dat(run: CorrectionRun, robot: Robot, module: str = "drill_corrected") -> str:
     """A KRL data list with one E6POS and one E6AXIS per corrected target."""
-    ok = [t for t in run.targets if t.ok and t.T_base_tool is not None and t.q is not None]
+    ok = _exported(run)
     names = _names([t.id for t in ok], "P", 23)
     lines = [
         "&ACCESS RVP",
@@ -93,7 +98,7 @@ def _cf(angle_deg: float) -> int:
 
 def rapid_module(run: CorrectionRun, robot: Robot, module: str = "DrillCorrected") -> str:
     """A RAPID module with one robtarget and one jointtarget per corrected target."""
-    ok = [t for t in run.targets if t.ok and t.T_base_tool is not None and t.q is not None]
+    ok = _exported(run)
     names = _names([t.id for t in ok], "p", 31)
     lines = [
         f"MODULE {module}",

@@ -87,7 +87,7 @@ def surface_in_tool_frames(program: DrillProgram, surface_base: Cylinder) -> Cyl
 
     ``head.readings(...)`` of it gives the exact readings at every target, ``(N, 4)``.
     """
-    R = np.array([program.pose(i).rotation for i in range(len(program))])  # (N, 3, 3)
+    R = program.rotations()
     point_tool = np.einsum("nji,nj->ni", R, surface_base.axis_point - program.xyz)
     axis_tool = np.einsum("nji,j->ni", R, surface_base.axis)
     return Cylinder(point_tool, axis_tool, float(surface_base.radius), surface_base.convex)

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..io.atomic import write_text_atomic
 
-__all__ = ["panel_layout", "report_text", "write_report"]
+__all__ = ["panel_axes", "panel_layout", "report_text", "write_report"]
 
 _STATUS_COLOURS = {
     "ok": "#2ca02c",
@@ -36,6 +36,14 @@ def panel_layout(xyz_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     _, _, Vt = np.linalg.svd(centred, full_matrices=False)
     uv = centred @ Vt[:2].T
     return uv[:, 0], uv[:, 1]
+
+
+def panel_axes(ax, title: str, fontsize: float | None = None) -> None:
+    """Title, labels and equal scaling of a plot over the panel layout (:func:`panel_layout`)."""
+    ax.set_title(title, fontsize=fontsize)
+    ax.set_xlabel("panel u [mm]")
+    ax.set_ylabel("panel v [mm]")
+    ax.set_aspect("equal", adjustable="datalim")
 
 
 def report_text(summary: dict, rows: Sequence[dict]) -> str:
@@ -90,10 +98,7 @@ def write_report(folder: str | Path, summary: dict, rows: Sequence[dict]) -> lis
         ax.scatter(u[~ok], v[~ok], marker="x", c="#7f7f7f", label="no value")
         sc = ax.scatter(u[ok], v[ok], c=values[ok], cmap="viridis", s=60)
         fig.colorbar(sc, ax=ax)
-        ax.set_title(title)
-        ax.set_xlabel("panel u [mm]")
-        ax.set_ylabel("panel v [mm]")
-        ax.set_aspect("equal", adjustable="datalim")
+        panel_axes(ax, title)
     files.append(folder / "theta_before_after.png")
     fig.savefig(files[-1], dpi=110)
     plt.close(fig)
@@ -108,10 +113,7 @@ def write_report(folder: str | Path, summary: dict, rows: Sequence[dict]) -> lis
         if r["status"] != "ok":
             ax.annotate(str(r["id"]), (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
     ax.legend(fontsize=8)
-    ax.set_title("status over the panel")
-    ax.set_xlabel("panel u [mm]")
-    ax.set_ylabel("panel v [mm]")
-    ax.set_aspect("equal", adjustable="datalim")
+    panel_axes(ax, "status over the panel")
     files.append(folder / "status_map.png")
     fig.savefig(files[-1], dpi=110)
     plt.close(fig)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.programfile import DrillProgram
-from .report import panel_layout
+from .report import panel_axes, panel_layout
 from .study import StudyResult
 
 __all__ = ["plot_study"]
@@ -31,12 +31,8 @@ def plot_study(results: Sequence[StudyResult], program: DrillProgram, folder: st
         sc = ax.scatter(u[ok], v[ok], c=res.margin[ok], cmap="RdYlGn", vmin=0.0, vmax=1.0, s=50)
         ax.scatter(u[~ok], v[~ok], marker="x", c="k", s=40, label=f"unreachable ({int((~ok).sum())})")
         x, y, z, yaw = res.placement
-        ax.set_title(
-            f"{res.arm} at ({x * 1e3:.0f}, {y * 1e3:.0f}, {z * 1e3:.0f}) mm, {np.rad2deg(yaw):.0f} deg\nreach {100 * res.reach_rate:.1f}%", fontsize=9
-        )
-        ax.set_xlabel("panel u [mm]")
-        ax.set_ylabel("panel v [mm]")
-        ax.set_aspect("equal", adjustable="datalim")
+        title = f"{res.arm} at ({x * 1e3:.0f}, {y * 1e3:.0f}, {z * 1e3:.0f}) mm, {np.rad2deg(yaw):.0f} deg\nreach {100 * res.reach_rate:.1f}%"
+        panel_axes(ax, title, fontsize=9)
         if (~ok).any():
             ax.legend(fontsize=8)
     fig.colorbar(sc, ax=axes[0].tolist(), label="joint-limit margin (fraction of half range)")
