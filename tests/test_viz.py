@@ -544,8 +544,14 @@ def test_view_of_a_planned_program_draws_obstacles_and_deflection(tmp_path, monk
     assert len(deflection) >= 3
     fake = FakeViewer()
     monkeypatch.setattr(viz, "offline_viewer", lambda: fake)
-    pages = []
-    monkeypatch.setattr(viz, "scene_page", lambda viewer, legend: pages.append(legend) or "<p>")
+    pages, labels = [], []
+
+    def page(viewer, legend, hover=()):
+        pages.append(legend)
+        labels.extend(hover)
+        return "<p>"
+
+    monkeypatch.setattr(viz, "scene_page", page)
     capsys.readouterr()
     assert main(["view", *files, "--program", str(out), "--html", str(tmp_path / "v.html")]) == 0
     notes = capsys.readouterr().out
@@ -562,6 +568,15 @@ def test_view_of_a_planned_program_draws_obstacles_and_deflection(tmp_path, monk
     assert "/meshcat/tightest_pair/a" in fake.rec.objects
     assert "targets by deflection" in notes and "tightest pair" in notes and "obstacles" in notes
     assert "targets by deflection" in pages[0]
+    # the page's tooltips carry the CSV's figures, target by target
+    hover = {label.id: label for label in labels}
+    assert set(hover) == {r["id"] for r in table}
+    for r in table:
+        assert hover[r["id"]].status == r["status"]
+        if r["deflection_um"]:
+            assert hover[r["id"]].deflection_um == pytest.approx(float(r["deflection_um"]))
+        if r["min_clearance_mm"]:
+            assert hover[r["id"]].clearance_mm == pytest.approx(float(r["min_clearance_mm"]))
 
 
 def test_a_program_view_draws_the_panel_over_every_target() -> None:

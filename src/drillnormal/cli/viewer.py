@@ -300,9 +300,8 @@ def _write_view(args: argparse.Namespace, size: tuple[int, int]) -> int:
         robot = robot_from_args(args, head_with_cell=True)
         viewer = offline_viewer()
         info, title = _draw(args, robot, viewer, play=False)
-        page = scene_page(
-            viewer, legend_html(Palette(), title, info.notes, targets=bool(args.program))
-        )
+        legend = legend_html(Palette(), title, info.notes, targets=bool(args.program))
+        page = scene_page(viewer, legend, info.labels)  # with the targets' ids on hover
         record = _record(info)
         with tempfile.TemporaryDirectory(prefix="drillnormal-view-") as tmp:
             if args.html:

@@ -3,8 +3,9 @@
 The pieces live in ``viewer`` (live and offline viewers), ``geometry`` (colours, camera,
 primitives), ``arm`` (the arm through Pinocchio's ``MeshcatVisualizer``, the animation),
 ``scene`` (head, beams, panel, normal, targets), ``build`` (the whole scene),
-``program`` (a corrected program) and ``render`` (static HTML, PNG by headless
-Chromium). The viewer is always passed in; nothing keeps viewer state at module level.
+``program`` (a corrected program), ``hover`` (the targets' ids on hover in a static page) and
+``render`` (static HTML, PNG by headless Chromium). The viewer is always passed in; nothing
+keeps viewer state at module level.
 
 Typical use::
 

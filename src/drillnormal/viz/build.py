@@ -28,6 +28,7 @@ from ..surfaces import Surface
 from ..workpiece import axis_point_normal, surface_in_tool
 from .arm import ArmView, correction_animation
 from .geometry import Camera, Palette
+from .hover import TargetLabel, target_label
 from .scene import (
     BeamView,
     DrillTarget,
@@ -62,6 +63,8 @@ class SceneInfo:
         camera: the camera set (``None`` if left alone).
         nodes: every node drawn, relative to the viewer.
         notes: what could not be drawn and why.
+        labels: the drawn targets' node paths and figures, for the page's tooltips
+            (:mod:`drillnormal.viz.hover`).
     """
 
     q: np.ndarray
@@ -75,6 +78,7 @@ class SceneInfo:
     camera: Camera | None
     nodes: tuple[str, ...]
     notes: tuple[str, ...]
+    labels: tuple[TargetLabel, ...] = ()
 
 
 def tool_camera(
@@ -212,8 +216,21 @@ def build_scene(
             notes.append(f"no normal: {measured.estimate.status[0]}")
     T_after = pin.SE3(T_base_corrected) if T_base_corrected is not None else measured.T_after
     nodes += _draw_tool_axes(viewer, T, T_after, palette)
+    labels: list[TargetLabel] = []
     if targets:
-        nodes += [f"targets/{n}" for n in draw_targets(viewer["targets"], targets, palette)]
+        names = draw_targets(viewer["targets"], targets, palette)
+        nodes += [f"targets/{n}" for n in names]
+        labels = [
+            target_label(
+                viewer["targets"][n].path.lower(),
+                t.id,
+                t.status,
+                t.theta,
+                t.deflection,
+                t.clearance,
+            )
+            for n, t in zip(names, targets)
+        ]
 
     if q_corrected is None and correct and T_after is not None:
         q_corrected = _solve_corrected(robot, T_after, q, ik_options, notes)
@@ -235,6 +252,7 @@ def build_scene(
         cam,
         tuple(nodes),
         tuple(notes),
+        tuple(labels),
     )
 
 

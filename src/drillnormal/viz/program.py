@@ -51,6 +51,10 @@ def targets_from_run(
                 normal_base,
                 deflection=f.deflection if f is not None and np.isfinite(f.deflection) else None,
                 collision=f.clearance_points if f is not None and t.status == "collision" else None,
+                theta=t.theta_before if np.isfinite(t.theta_before) else None,
+                clearance=(
+                    f.min_clearance if f is not None and np.isfinite(f.min_clearance) else None
+                ),
             )
         )
     return tuple(out)

@@ -1,7 +1,8 @@
 """Static pages and pictures of a scene: self-contained HTML, PNG by headless Chromium.
 
 :func:`write_scene_html` builds the scene in an offline viewer (no server) and writes the
-page meshcat's static export gives, with a colour legend. :func:`render_png` opens a page in
+page meshcat's static export gives, with a colour legend and the targets' ids on hover
+(:mod:`~drillnormal.viz.hover`). :func:`render_png` opens a page in
 headless Chromium (Debian package ``chromium``; software WebGL through SwiftShader) and saves a
 screenshot.
 """
@@ -29,6 +30,7 @@ from ..robots import Robot
 from ..surfaces import Surface
 from .build import SceneInfo, build_scene
 from .geometry import Palette
+from .hover import TargetLabel, hover_html
 from .program import build_program_scene
 from .scene import DrillTarget
 from .viewer import offline_viewer
@@ -98,12 +100,17 @@ def legend_html(
     )
 
 
-def scene_page(viewer: meshcat.Visualizer, legend: str = "") -> str:
-    """The viewer's static page (``viewer.static_html()``), with ``legend`` HTML added."""
+def scene_page(
+    viewer: meshcat.Visualizer, legend: str = "", labels: Sequence[TargetLabel] = ()
+) -> str:
+    """The viewer's static page (``viewer.static_html()``), with ``legend`` HTML added and,
+    given the drawn targets' ``labels`` (:attr:`SceneInfo.labels`), their ids and figures on
+    hover (:func:`~drillnormal.viz.hover.hover_html`)."""
     page = viewer.static_html()
-    if legend:
+    extra = legend + hover_html(labels)
+    if extra:
         at = page.rfind("</body>")
-        page = page[:at] + legend + page[at:] if at >= 0 else page + legend
+        page = page[:at] + extra + page[at:] if at >= 0 else page + extra
     return page
 
 
@@ -155,7 +162,7 @@ def write_scene_html(
         if legend
         else ""
     )
-    write_text_atomic(path, scene_page(viewer, text))
+    write_text_atomic(path, scene_page(viewer, text, info.labels))
     return info
 
 
@@ -196,7 +203,8 @@ def program_page(
         if title is None
         else title
     )
-    return scene_page(viewer, legend_html(palette, name, info.notes) if legend else ""), info
+    text = legend_html(palette, name, info.notes) if legend else ""
+    return scene_page(viewer, text, info.labels), info
 
 
 def write_program_html(

@@ -146,6 +146,8 @@ class DrillTarget:
         deflection: the tip's deflection under the drilling thrust [m], if planned; the targets
             of a program are then coloured by it (green least, red most).
         collision: the nearest points of a colliding pair (base frame) [m], drawn red.
+        theta: the measured declination before correction [rad], if any (shown on hover).
+        clearance: the planned smallest clearance [m], if planned (shown on hover).
     """
 
     id: str
@@ -158,6 +160,8 @@ class DrillTarget:
     normal_base: np.ndarray | None = None
     deflection: float | None = None
     collision: tuple[np.ndarray, np.ndarray] | None = None
+    theta: float | None = None
+    clearance: float | None = None
 
 
 #: statuses drawn in the warning colour: the measurement, not the arm, stopped the correction
