@@ -18,7 +18,9 @@ def test_examples_are_indexed():
         assert f"`{script.name}`" in index, f"{script.name} missing from examples/README.md"
 
 
-@pytest.mark.parametrize("name", ["ur10_drilling_ik.py", "ur10_correct_program.py"])
+@pytest.mark.parametrize(
+    "name", ["ur10_drilling_ik.py", "ur10_correct_program.py", "kr210_online_rsi.py"]
+)
 def test_example_runs(name, tmp_path):
     proc = subprocess.run(
         [sys.executable, str(EXAMPLES / name)],

@@ -48,8 +48,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "sensors": ("sensors", "laser sensors: a protocol-true simulator and a live reader"),
     "align": (
-        "sensors",
-        "the adaptive alignment loop against the simulator (robot simulated)",
+        "align",
+        "the adaptive alignment loop: simulated, or online on a KUKA RSI / ABB EGM controller",
+    ),
+    "robot": (
+        "robot",
+        "robot controllers: protocol-true KUKA RSI and ABB EGM simulators of a cell",
     ),
     "view": (
         "viewer",
@@ -76,6 +80,8 @@ BENCHES: dict[str, str] = {
     "posture": "stiffness-planned postures vs the programmed spin and a 0.5 deg brute-force sweep",
     "sensors": "reading sets per second at given baud rates through the simulator, vs the line "
     "limit",
+    "robot": "the online loop on the RSI / EGM simulators: rounds, tip, answer latency vs the "
+    "cycle and a bare UDP echo",
 }
 NORMAL_METHODS = ("plane", "paper")  #: :data:`drillnormal.normal.NormalMethod`
 CALIBRATION_METHODS = ("paper", "full")  #: :data:`drillnormal.calibration.CALIBRATION_METHODS`

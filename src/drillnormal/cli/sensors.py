@@ -1,5 +1,4 @@
-"""``drillnormal sensors simulate|read`` and ``drillnormal align`` (the adaptive loop in the
-simulator)."""
+"""``drillnormal sensors simulate|read``: the protocol-true simulator and the live reader."""
 
 from __future__ import annotations
 
@@ -14,15 +13,13 @@ from typing import TYPE_CHECKING, Any
 
 from ..errors import InputError
 from ._common import add_json_flag, check_int_flags, default_head_path, flags_for, print_json
-from .catalog import COMMANDS, NORMAL_METHODS, SENSOR_MODEL
+from .catalog import COMMANDS, SENSOR_MODEL
 from .measure import add_samples_args, min_samples
 
 if TYPE_CHECKING:
-    import pinocchio as pin
-
     from ..head import SensorHead
 
-_SURFACE_HELP = (
+SURFACE_HELP = (
     "surface in tool coordinates, mm/deg: plane:tilt_deg=5,azimuth_deg=30,offset_mm=0 | "
     "cylinder:radius_mm=500,axis=1,0,0,tilt_deg=5,azimuth_deg=90[,concave=1] | "
     "sphere:radius_mm=800,tilt_deg=3"
@@ -30,15 +27,13 @@ _SURFACE_HELP = (
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``sensors simulate``, ``sensors read`` and ``align``."""
+    """Add ``sensors simulate`` and ``sensors read``."""
     s = sub.add_parser("sensors", help=COMMANDS["sensors"][1])
     ssub = s.add_subparsers(dest="sensors_command", metavar="SUBCOMMAND")
     s.set_defaults(func=lambda args: (s.print_help(), 2)[1])
     _add_simulate(ssub)
     _add_read(ssub)
-    _add_align(sub)
     check_int_flags(s)
-    check_int_flags(sub.choices["align"])
 
 
 def _add_simulate(ssub: argparse._SubParsersAction) -> None:
@@ -46,7 +41,7 @@ def _add_simulate(ssub: argparse._SubParsersAction) -> None:
         "simulate", help="four virtual sensors on TCP ports or ptys, until Ctrl-C / SIGTERM"
     )
     sim.add_argument("--head", help="head file (TOML); default: the bundled nominal paper head")
-    sim.add_argument("--surface", required=True, help=_SURFACE_HELP)
+    sim.add_argument("--surface", required=True, help=SURFACE_HELP)
     where = sim.add_mutually_exclusive_group(required=True)
     where.add_argument(
         "--tcp", metavar="HOST:PORT", help="listen on PORT..PORT+3 (PORT 0: four free ports)"
@@ -108,50 +103,6 @@ def _add_read(ssub: argparse._SubParsersAction) -> None:
     rd.set_defaults(func=run_read)
 
 
-def _add_align(sub: argparse._SubParsersAction) -> None:
-    al = sub.add_parser("align", help=COMMANDS["align"][1])
-    al.add_argument("--head", help="head file (TOML); default: the bundled nominal paper head")
-    al.add_argument(
-        "--surface",
-        required=True,
-        help=_SURFACE_HELP + " (at the start pose: tilt_deg is the misalignment)",
-    )
-    al.add_argument(
-        "--shape",
-        choices=("plane", "known"),
-        default="plane",
-        help="plane fit each round, or the surface's known shape (CAD) in the estimate",
-    )
-    al.add_argument(
-        "--method",
-        choices=NORMAL_METHODS,
-        default="plane",
-        help="normal method each round: plane fit (default) or the paper's closed form",
-    )
-    al.add_argument("--rounds", type=int, default=3, help="most corrections (default 3)")
-    al.add_argument(
-        "--tol-deg", type=float, default=0.02, help="stop when theta is below this (default 0.02)"
-    )
-    al.add_argument(
-        "--samples", type=int, default=16, help="samples averaged per reading set (default 16)"
-    )
-    al.add_argument(
-        "--baud", type=int, default=115200, help="simulated line speed [bit/s] (default 115200)"
-    )
-    al.add_argument("--pty", action="store_true", help="virtual sensors on ptys instead of TCP")
-    al.add_argument(
-        "--noise-mm", type=float, help="1-sigma reading noise (default: the head's sensor accuracy)"
-    )
-    al.add_argument("--seed", type=int, default=0, help="seed of the reading noise (default 0)")
-    al.add_argument(
-        "--robot",
-        default="ideal",
-        help="'ideal' (every target reached) or a cell name, e.g. ur10 (IK moves the head)",
-    )
-    add_json_flag(al)
-    al.set_defaults(func=run_align)
-
-
 def _head(path: str | None) -> SensorHead:
     from ..io.headfile import load_head
 
@@ -178,7 +129,7 @@ def _non_negative(value: float, flag: str) -> float:
     return value
 
 
-def _optional_non_negative(value: float | None, flag: str) -> float | None:
+def optional_non_negative(value: float | None, flag: str) -> float | None:
     """Like :func:`_non_negative`, ``None`` (not given) passing through."""
     return None if value is None else _non_negative(value, flag)
 
@@ -192,14 +143,14 @@ def run_simulate(args: argparse.Namespace) -> int:
         _check_link_dir(args.link_dir, bool(args.pty))
     head = _head(args.head)
     scene = Scene.from_tool_spec(head, args.surface)
-    noise = _optional_non_negative(args.noise_mm, "--noise-mm")
+    noise = optional_non_negative(args.noise_mm, "--noise-mm")
     with flags_for(fault="--fault"):
         plans = parse_faults(
             args.fault,
             _non_negative(args.delay_s, "--delay-s"),
             _non_negative(args.down_s, "--down-s"),
         )
-    duration = _optional_non_negative(args.duration, "--duration")
+    duration = optional_non_negative(args.duration, "--duration")
     with flags_for(tcp="--tcp", fault="--fault"):
         sim = _start_simulator(args, scene, noise, plans)
     stop = threading.Event()
@@ -352,102 +303,3 @@ def run_read(args: argparse.Namespace) -> int:
         print("drillnormal sensors read: no sensor gave a reading", file=sys.stderr)
         return 1
     return 0
-
-
-def _pose_record(T: pin.SE3) -> dict[str, Any]:
-    import numpy as np
-
-    from ..spatial import xyzabc_from_pose
-
-    xyz, abc = xyzabc_from_pose(T)
-    return {"xyz_mm": xyz * 1e3, "abc_deg": np.rad2deg(abc)}
-
-
-def run_align(args: argparse.Namespace) -> int:
-    """The adaptive loop against the simulator; exit 0 when it converged, 1 otherwise."""
-    import numpy as np
-
-    from ..sensors.adaptive import simulated_alignment
-
-    if args.rounds < 0 or args.samples < 1 or not args.tol_deg > 0.0:
-        raise InputError(
-            "need --rounds >= 0, --samples >= 1, --tol-deg > 0",
-            column="--rounds/--samples/--tol-deg",
-        )
-    noise = _optional_non_negative(args.noise_mm, "--noise-mm")
-    head, T0, mover = _robot_of(args, _head(args.head))
-    result = simulated_alignment(
-        head,
-        args.surface,
-        T_base_tool=T0,
-        mover=mover,
-        samples=args.samples,
-        baudrate=args.baud,
-        transport="pty" if args.pty else "tcp",
-        noise=None if noise is None else noise * 1e-3,
-        seed=args.seed,
-        known_shape=args.shape == "known",
-        tol=np.deg2rad(args.tol_deg),
-        max_rounds=args.rounds,
-        method=args.method,
-    )
-    out = _alignment_record(args, result)
-    if args.json:
-        print_json(out)
-    else:
-        print(f"{'round':>5} {'theta_deg':>10} {'true_deg':>10}  status")
-        for rec in out["steps"]:
-            print(
-                f"{rec['round']:>5} {rec['theta_deg']:>10.5f} {rec['theta_true_deg']:>10.5f}  "
-                f"{rec['normal_status']}"
-            )
-        print(f"{result.reason} after {result.rounds} correction(s); tolerance {args.tol_deg} deg")
-    return 0 if result.converged else 1
-
-
-def _robot_of(args: argparse.Namespace, head: SensorHead) -> tuple[SensorHead, Any, Any]:
-    """The head, start pose and mover of ``--robot``: none for ``ideal``, else the cell's
-    home and an IK mover (the tool frame from the head in use)."""
-    if args.robot == "ideal":
-        return head, None, None
-    from ..sensors.adaptive import IkMover
-    from ._common import load_cell_flag
-
-    robot = load_cell_flag(args.robot, head=head if args.head else None, flag="--robot")
-    q0 = robot.q_home
-
-    def mover(on_reached: Any) -> IkMover:
-        return IkMover(robot, q0, on_reached)
-
-    return (robot.head if robot.head is not None else head), robot.fk_tool(q0), mover
-
-
-def _alignment_record(args: argparse.Namespace, result: Any) -> dict[str, Any]:
-    """The JSON of an alignment run (mm, deg): the outcome and one record per step."""
-    import numpy as np
-
-    steps = []
-    for k, st in enumerate(result.steps):
-        rec = {
-            "round": k,
-            "theta_deg": np.rad2deg(st.theta),
-            "theta_sigma_deg": np.rad2deg(st.theta_sigma),
-            "theta_true_deg": np.rad2deg(st.theta_true),
-            "h_mm": st.h * 1e3,
-            "reading_status": list(st.reading_status),
-            "normal_status": str(st.normal_status),
-        }
-        rec.update(_pose_record(st.T_base_tool))
-        steps.append(rec)
-    return {
-        "converged": result.converged,
-        "rounds": result.rounds,
-        "tol_deg": args.tol_deg,
-        "reason": result.reason,
-        "theta_deg": np.rad2deg(result.theta),
-        "theta_true_deg": np.rad2deg(result.thetas_true[-1]),
-        "shape": args.shape,
-        "robot": args.robot,
-        "samples": args.samples,
-        "steps": steps,
-    }

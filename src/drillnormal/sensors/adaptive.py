@@ -134,6 +134,8 @@ def align(
     truth: Callable[[], float] | None = None,
     sigma_h: float | None = None,
     confidence: float = 2.0,
+    max_theta: float | None = None,
+    stops: tuple[type[BaseException], ...] = (),
 ) -> AlignmentResult:
     """Run the adaptive alignment loop.
 
@@ -153,6 +155,10 @@ def align(
             :math:`\\sigma_\\theta` propagated from ``sigma_h`` through the estimate (finite
             differences), so noise cannot stop it early.
         confidence: ``k`` of that test.
+        max_theta: a measured θ above this [rad] stops the loop before any move (a wrong
+            frame, a bump, a sensor off the skin: nothing that a correction should follow).
+        stops: errors of these types raised by ``measure`` or ``move`` end the loop with their
+            text as the reason (e.g. a robot driver's ``DriverStopped``), keeping the steps.
 
     .. math:: T_{k+1} = \\operatorname{move}\\big(T_k\\,(R_{min}(e_z, -\\hat n_k), 0)\\big)
     """
@@ -165,7 +171,10 @@ def align(
     T = pin.SE3(T_base_tool)
     steps: list[AlignmentStep] = []
     for k in range(max_rounds + 1):
-        h, rstatus = _readings(measure())
+        try:
+            h, rstatus = _readings(measure())
+        except stops as exc:
+            return AlignmentResult(tuple(steps), False, k, tol, str(exc))
         shape_k = shape(T) if callable(shape) else shape
         # the loop measures again after every move: a curved skin's plane-fit residual and a
         # first standoff off the skin are what it works through, not faults
@@ -193,9 +202,19 @@ def align(
             )
         if good:
             return AlignmentResult(tuple(steps), True, k, tol, "converged")
+        if max_theta is not None and theta > max_theta:
+            steps[-1] = AlignmentStep(T, h, rstatus, n, theta, nstatus, None, theta_true, sigma)
+            reason = (
+                f"theta {np.rad2deg(theta):.4f} deg is above the limit of "
+                f"{np.rad2deg(max_theta):.4f} deg"
+            )
+            return AlignmentResult(tuple(steps), False, k, tol, reason)
         if target is None:
             break
-        T = pin.SE3(move(target))
+        try:
+            T = pin.SE3(move(target))
+        except stops as exc:
+            return AlignmentResult(tuple(steps), False, k, tol, str(exc))
     return AlignmentResult(tuple(steps), False, max_rounds, tol, "max rounds")
 
 

@@ -1,0 +1,324 @@
+"""What the RSI controller and the EGM robot simulators share: a Pinocchio model of a cell that
+streams its state to the PC every cycle, waits for the answer until the cycle ends, applies it,
+and moves at the cycle rate, with the faults a real link shows.
+
+Faults (drawn per cycle with a seeded RNG, or injected for the next cycles):
+``lost`` (the message is not sent), ``late`` (sent ``late_s`` after the cycle start),
+``duplicate`` (sent twice), ``malformed`` (bytes that do not parse), ``reorder`` (the previous
+message is sent again after this one, so a counter goes back), ``silent`` (the controller stops
+sending for ``silent_s``: a lost robot).
+
+The simulator counts what the PC did: answers in the cycle, late or missing answers, answers
+to an earlier cycle read after it ended (``stale``: late ones, or those to a repeated message),
+answers whose counter is wrong (no cycle's, or unreadable), and the largest step between
+consecutive commands (a jump shows there).
+Like a real controller it stops with a reason after ``max_late`` late answers in a row; the
+count starts with the PC's first answer, so the PC may start listening after the simulator.
+Subclasses give the wire format (:meth:`ControllerSimulator._message`,
+:meth:`ControllerSimulator._apply`).
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import InputError
+from .udp import restore_switch_interval, switch_interval_for
+
+__all__ = ["ROBOT_FAULT_KINDS", "ControllerSimulator", "RobotFaults", "axis_map"]
+
+ROBOT_FAULT_KINDS = ("lost", "late", "duplicate", "malformed", "reorder", "silent")
+
+
+@dataclass(frozen=True)
+class RobotFaults:
+    """Random faults of the controller's messages: ``{kind: probability per cycle}``.
+
+    Attributes:
+        rates: kinds from :data:`ROBOT_FAULT_KINDS`, probabilities summing to at most 1.
+        late_s: how late a ``late`` message is sent [s].
+        silent_s: how long a ``silent`` fault keeps the controller quiet [s].
+    """
+
+    rates: dict[str, float] = field(default_factory=dict)
+    late_s: float = 0.002
+    silent_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        for kind, p in self.rates.items():
+            if kind not in ROBOT_FAULT_KINDS:
+                raise InputError(
+                    f"unknown robot fault {kind!r}; use one of {', '.join(ROBOT_FAULT_KINDS)}",
+                    column="--fault",
+                    value=kind,
+                )
+            if not 0.0 <= p <= 1.0:
+                raise InputError("a fault probability lies in [0, 1]", column="--fault", value=p)
+        if sum(self.rates.values()) > 1.0 + 1e-12:
+            raise InputError("fault probabilities sum to more than 1", column="--fault")
+        if not (self.late_s >= 0.0 and self.silent_s >= 0.0):
+            raise InputError("late_s and silent_s must be >= 0", column="--fault")
+
+    @classmethod
+    def parse(cls, specs: list[str] | tuple[str, ...], **kwargs: float) -> RobotFaults:
+        """From ``kind=probability[,kind=probability...]`` specifications (later ones win)."""
+        rates: dict[str, float] = {}
+        for spec in specs:
+            for item in filter(None, (t.strip() for t in spec.split(","))):
+                kind, eq, value = item.partition("=")
+                try:
+                    p = float(value) if eq else float("nan")
+                except ValueError:
+                    p = float("nan")
+                if not np.isfinite(p):
+                    raise InputError(f"expected kind=probability, got {item!r}", column="--fault")
+                rates[kind.strip()] = p
+        return cls(rates, **kwargs)
+
+    def draw(self, rng: np.random.Generator) -> str | None:
+        """The fault of the next cycle, or None (one uniform draw)."""
+        u, acc = rng.random(), 0.0
+        for kind, p in self.rates.items():
+            acc += p
+            if u < acc:
+                return kind
+        return None
+
+
+def axis_map(robot: Any, who: str = "the") -> tuple[np.ndarray, np.ndarray]:
+    """The controller's axes of a 6-axis arm as ``axes = M @ joints + offset``: ``(M, offset)``
+    (6, 6), (6,) [rad]; the identity for a cell that maps no axes. Refuses (:class:`InputError`)
+    an arm without exactly six revolute joints or a cell with external axes."""
+    arm_axes = [f"A{i}" for i in range(1, 7)]
+    external = [a.axis for a in robot.axes if a.axis not in arm_axes]
+    if external:
+        raise InputError(
+            f"cell {robot.name} has external axes ({', '.join(external)}); {who} simulator "
+            "drives the six arm axes A1..A6 only; its joints: "
+            + ", ".join(f"{n} ({k})" for n, k in zip(robot.joint_names, robot.joint_kinds)),
+            column="axes",
+            value=external,
+        )
+    kinds = tuple(robot.joint_kinds)
+    if len(robot.joint_names) != 6 or robot.nq != 6 or any(k != "revolute" for k in kinds):
+        raise InputError(
+            f"{who} simulator drives 6-axis arms with revolute joints; cell {robot.name} has "
+            + ", ".join(f"{n} ({k})" for n, k in zip(robot.joint_names, kinds)),
+            column="robot",
+            value=len(robot.joint_names),
+        )
+    if not robot.axes:
+        return np.eye(6), np.zeros(6)
+    if sorted(a.axis for a in robot.axes) != arm_axes:
+        raise InputError(
+            f"cell {robot.name} maps axes {', '.join(a.axis for a in robot.axes)}, not A1..A6",
+            column="axes",
+        )
+    M, offset = np.zeros((6, 6)), np.zeros(6)
+    for a in robot.axes:
+        row = int(a.axis[1:]) - 1
+        offset[row] = a.offset
+        for joint, c in a.coefficients:
+            M[row, robot.joint_names.index(joint)] += c
+    if abs(np.linalg.det(M)) < 1e-9:
+        raise InputError(f"cell {robot.name}'s axis mapping is singular", column="axes")
+    return M, offset
+
+
+class ControllerSimulator:
+    """A controller streaming to the PC at ``pc`` (its UDP address) every ``cycle`` [s].
+
+    Args:
+        robot: the cell's :class:`~drillnormal.robots.Robot` (6 arm axes).
+        q: the start joints (nq,) [rad].
+        pc: the PC's address ``(host, port)`` (where the driver listens).
+        cycle: the interpolation / EGM cycle [s].
+        faults: random faults (default none); :meth:`inject` adds some for the next cycles.
+        seed: RNG seed of the faults.
+        on_pose: told the tool pose after every cycle's motion (e.g. ``Scene.set_pose``).
+        max_late: late answers in a row after which the controller stops.
+        bind: the simulator's own address (default 127.0.0.1, a port the OS picks).
+    """
+
+    name = "controller"
+
+    def __init__(
+        self,
+        robot: object,
+        q: np.ndarray,
+        pc: tuple[str, int],
+        *,
+        cycle: float = 0.004,
+        faults: RobotFaults | None = None,
+        seed: int = 0,
+        on_pose: Callable[[pin.SE3], None] | None = None,
+        max_late: int = 100,
+        bind: tuple[str, int] = ("127.0.0.1", 0),
+    ) -> None:
+        if not (np.isfinite(cycle) and cycle > 0):
+            raise InputError(
+                "the cycle must be a positive time [s]", column="--cycle-ms", value=cycle
+            )
+        self.M, self.offset = axis_map(robot, f"the {self.name}")
+        self.robot = robot
+        self.q = np.array(q, dtype=float)
+        self.pc, self.cycle = (str(pc[0]), int(pc[1])), float(cycle)
+        self.faults = faults or RobotFaults()
+        self.on_pose, self.max_late = on_pose, int(max_late)
+        self._rng = np.random.default_rng([seed, 7])
+        self._injected: list[str] = []
+        self._lock = threading.Lock()
+        self._sock = socket.socket(
+            socket.AF_INET6 if ":" in bind[0] else socket.AF_INET, socket.SOCK_DGRAM
+        )
+        self._sock.bind(bind)
+        self._closing = False
+        self.counter = 0
+        self.sent = 0
+        self.answered_in_cycle = 0
+        self.late = 0
+        self.wrong_counter = 0
+        self.stale = 0  #: answers to an earlier cycle, read after it ended (not applied)
+        self.max_joint_step = 0.0  #: largest change of the commanded joints between cycles [rad]
+        self.stopped: str | None = None
+        self._late_run = 0
+        self._previous: bytes | None = None
+        self._thread: threading.Thread | None = None
+
+    # -- control ------------------------------------------------------------------------------
+    def start(self) -> ControllerSimulator:
+        """Start streaming (a thread)."""
+        switch_interval_for(self.cycle)
+        self._thread = threading.Thread(target=self._run, name=f"{self.name}-sim", daemon=True)
+        self._thread.start()
+        return self
+
+    def inject(self, kind: str, count: int = 1) -> None:
+        """Make the next ``count`` cycles show fault ``kind``."""
+        if kind not in ROBOT_FAULT_KINDS:
+            raise InputError(f"unknown robot fault {kind!r}", column="kind", value=kind)
+        with self._lock:
+            self._injected.extend([kind] * count)
+
+    def axes_of(self, q: np.ndarray) -> np.ndarray:
+        """The controller's axes (6,) [rad] of joints ``q``."""
+        return np.asarray(self.M @ np.asarray(q, dtype=float) + self.offset)
+
+    def joints_of(self, axes: np.ndarray) -> np.ndarray:
+        """The joints (6,) [rad] of controller axes ``axes``."""
+        return np.asarray(np.linalg.solve(self.M, np.asarray(axes, dtype=float) - self.offset))
+
+    @property
+    def T_base_tool(self) -> pin.SE3:
+        """The tool pose at the current joints."""
+        return pin.SE3(self.robot.fk_tool(self.q))  # type: ignore[attr-defined]
+
+    def close(self) -> None:
+        """Stop streaming and release the socket."""
+        if self._closing:
+            return
+        self._closing = True
+        if self._thread is not None:
+            self._thread.join(timeout=5 * self.cycle + 1.0)
+            restore_switch_interval()
+        self._sock.close()
+
+    def __enter__(self) -> ControllerSimulator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- the cycle ----------------------------------------------------------------------------
+    def _fault(self) -> str | None:
+        with self._lock:
+            if self._injected:
+                return self._injected.pop(0)
+        return self.faults.draw(self._rng)
+
+    def _run(self) -> None:
+        t_next = time.monotonic()
+        while not self._closing and self.stopped is None:
+            # a cycle lasts a full cycle from when this thread wakes: woken late (a loaded
+            # machine), the PC still gets the whole cycle to answer, as on a real-time controller
+            t_next = max(t_next, time.monotonic()) + self.cycle
+            self.counter += 1
+            fault = self._fault()
+            if fault == "silent":
+                time.sleep(self.faults.silent_s)
+                t_next = time.monotonic()
+                continue
+            message = self._message(self.counter)
+            if fault == "late":
+                time.sleep(self.faults.late_s)
+            if fault != "lost":
+                self._sock.sendto(b"<not a message" if fault == "malformed" else message, self.pc)
+                self.sent += 1
+                if fault == "duplicate":
+                    self._sock.sendto(message, self.pc)
+                if fault == "reorder" and self._previous is not None:
+                    self._sock.sendto(self._previous, self.pc)
+            self._previous = message
+            answered = self._collect(t_next) if fault not in ("lost", "malformed") else False
+            if fault not in ("lost", "malformed"):
+                if answered:
+                    self.answered_in_cycle += 1
+                    self._late_run = 0
+                elif self.answered_in_cycle or self.late:  # armed by the first answer
+                    self.late += 1
+                    self._late_run += 1
+                    if self._late_run >= self.max_late:
+                        self.stopped = f"{self._late_run} late answers in a row"
+            if self.on_pose is not None:
+                self.on_pose(self.T_base_tool)
+            pause = t_next - time.monotonic()
+            if pause > 0:
+                time.sleep(pause)
+            else:
+                t_next = time.monotonic()
+
+    def _collect(self, deadline: float) -> bool:
+        """Read answers until the cycle ends; apply the one with this cycle's counter."""
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self._sock.settimeout(left)
+            try:
+                data, sender = self._sock.recvfrom(65535)
+            except (TimeoutError, OSError):
+                return False
+            if sender[1] != self.pc[1]:
+                continue  # not the PC
+            counter = self._apply(data)
+            if counter == self.counter:
+                return True
+            if counter is not None and 0 < counter < self.counter:
+                self.stale += 1  # the answer to an earlier cycle: late, or to a repeated message
+            else:
+                self.wrong_counter += 1
+
+    def _command(self, q_new: np.ndarray) -> None:
+        """Move the model to the commanded joints (the controller's own interpolation is one
+        cycle), recording the step."""
+        q_new = np.asarray(q_new, dtype=float)
+        step = float(np.max(np.abs(q_new - self.q))) if q_new.shape == self.q.shape else np.inf
+        self.max_joint_step = max(self.max_joint_step, step)
+        self.q = q_new
+
+    # -- the wire format (subclasses) ---------------------------------------------------------
+    def _message(self, counter: int) -> bytes:
+        raise NotImplementedError
+
+    def _apply(self, data: bytes) -> int | None:
+        """Parse an answer, apply its command when its counter is this cycle's (through
+        :meth:`_command`); the answer's counter (None when it does not parse)."""
+        raise NotImplementedError
