@@ -105,7 +105,7 @@ class DriverMover:
             the controller's active tool and base are the same frames).
         settle_timeout: longest wait for a correction to settle [s].
         solve: ``solve(robot, T, q) -> IKResult``-like (``.q``, ``.converged``, ``.reason``);
-            default :func:`drillnormal.ik.solve_ik`.
+            default: one :class:`drillnormal.ik.IKSolver` of the cell, reused.
     """
 
     driver: RobotDriver
@@ -113,6 +113,17 @@ class DriverMover:
     settle_timeout: float = 10.0
     solve: Callable[[Any, pin.SE3, np.ndarray], Any] | None = None
     records: list[MoveRecord] = field(default_factory=list)
+    _ik: Any = field(default=None, init=False, repr=False)
+
+    def _solver(self) -> Callable[[Any, pin.SE3, np.ndarray], Any]:
+        """The project's IK, built once (building one costs more than the waypoints' solves:
+        time the driver's thread would wait for the interpreter)."""
+        if self._ik is None:
+            from ..ik import IKSolver
+
+            self._ik = IKSolver(self.robot)
+        ik = self._ik
+        return lambda robot, T, q: ik.solve(T, q)
 
     def reached(self, state: RobotState) -> pin.SE3:
         """The tool pose of a controller message."""
@@ -129,7 +140,7 @@ class DriverMover:
         :func:`tip_path`'s poses, each from the one before, so the tip stays on its line
         between waypoints to second order. Raises :class:`DriverStopped` when an IK fails."""
         q = model_q(self.robot, self.driver.state().q)
-        solve = self.solve or _solve_ik
+        solve = self.solve or self._solver()
         rows = []
         for T in tip_path(pin.SE3(self.robot.fk_tool(q)), pin.SE3(T_base_target)):
             result = solve(self.robot, T, q)
@@ -158,12 +169,6 @@ class DriverMover:
         q_target = None if path is None else path[-1]
         self.records.append(MoveRecord(pin.SE3(T_base_target), q_target, state, T))
         return T
-
-
-def _solve_ik(robot: Any, T: pin.SE3, q: np.ndarray) -> Any:
-    from ..ik import solve_ik
-
-    return solve_ik(robot, T, q)
 
 
 def guarded_read(read: Callable[[], Any], driver: RobotDriver) -> Callable[[], Any]:
