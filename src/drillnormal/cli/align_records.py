@@ -22,13 +22,16 @@ def head_flag(path: str | None) -> SensorHead:
 
 
 def print_rounds(out: dict[str, Any], tol_deg: float, result: Any) -> None:
-    """The rounds as a table and the outcome."""
-    print(f"{'round':>5} {'theta_deg':>10} {'true_deg':>10}  status")
+    """The rounds as a table and the outcome (the true θ only where it is known: simulation)."""
+    import math
+
+    truth = any(
+        r["theta_true_deg"] is not None and math.isfinite(r["theta_true_deg"]) for r in out["steps"]
+    )
+    print(f"{'round':>5} {'theta_deg':>10}" + (f" {'true_deg':>10}" if truth else "") + "  status")
     for rec in out["steps"]:
-        print(
-            f"{rec['round']:>5} {rec['theta_deg']:>10.5f} {rec['theta_true_deg']:>10.5f}  "
-            f"{rec['normal_status']}"
-        )
+        true = f" {rec['theta_true_deg']:>10.5f}" if truth else ""
+        print(f"{rec['round']:>5} {rec['theta_deg']:>10.5f}{true}  {rec['normal_status']}")
     print(f"{result.reason} after {result.rounds} correction(s); tolerance {tol_deg} deg")
 
 
