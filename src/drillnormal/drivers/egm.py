@@ -38,6 +38,7 @@ __all__ = [
     "EgmMessages",
     "EgmState",
     "build_egm_messages",
+    "check_egm_cycle",
     "egm_messages",
     "open_egm",
     "pose_from_egm",
@@ -261,6 +262,17 @@ def _joints(joints: Any, what: str) -> np.ndarray:
     return np.deg2rad(deg)
 
 
+def check_egm_cycle(cycle: float) -> None:
+    """Refuse (naming ``--cycle-ms``) a cycle [s] outside EGM's 4-250 ms."""
+    lo, hi = EGM_CYCLE_LIMITS
+    if not (lo - 1e-12 <= cycle <= hi + 1e-12):
+        raise InputError(
+            f"an EGM cycle lies between {lo * 1e3:g} and {hi * 1e3:g} ms",
+            column="--cycle-ms",
+            value=cycle * 1e3,
+        )
+
+
 class EgmDriver(UdpDriver):
     """The PC side of ABB EGM: listens on ``host:port``, answers the robot that sends first.
 
@@ -288,13 +300,7 @@ class EgmDriver(UdpDriver):
         settle_cycles: int = 10,
         settle_tol: float = 1e-6,
     ) -> None:
-        lo, hi = EGM_CYCLE_LIMITS
-        if not (lo - 1e-12 <= cycle <= hi + 1e-12):
-            raise InputError(
-                f"an EGM cycle lies between {lo * 1e3:g} and {hi * 1e3:g} ms",
-                column="--cycle-ms",
-                value=cycle * 1e3,
-            )
+        check_egm_cycle(cycle)
         # the thread starts in UdpDriver.__init__: everything it reads is set before
         self.messages = egm_messages()
         self.seqno = 0

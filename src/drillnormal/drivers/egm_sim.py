@@ -23,11 +23,11 @@ import pinocchio as pin
 from ..errors import InputError
 from ..robots import Robot
 from .egm import (
-    EGM_CYCLE_LIMITS,
     MCI_RUNNING,
     MOTORS_ON,
     MSGTYPE_DATA,
     RAPID_RUNNING,
+    check_egm_cycle,
     egm_messages,
     pose_from_egm,
     pose_to_egm,
@@ -79,13 +79,7 @@ class EgmRobotSimulator(ControllerSimulator):
     ) -> None:
         if mode not in (None, "joint", "pose"):
             raise InputError("mode is 'joint', 'pose' or None", column="mode", value=mode)
-        lo, hi = EGM_CYCLE_LIMITS
-        if not (lo - 1e-12 <= cycle <= hi + 1e-12):
-            raise InputError(
-                f"an EGM cycle lies between {lo * 1e3:g} and {hi * 1e3:g} ms",
-                column="--cycle-ms",
-                value=cycle * 1e3,
-            )
+        check_egm_cycle(cycle)
         q0 = np.array(robot.q_home if q is None else q, dtype=float)
         super().__init__(
             robot,

@@ -54,6 +54,7 @@ from .udp import UdpDriver, parse_address
 __all__ = [
     "RSI_CYCLES",
     "RsiDriver",
+    "check_rsi_cycle",
     "format_rsi_value",
     "open_rsi",
     "pose_from_rkorr",
@@ -61,6 +62,16 @@ __all__ = [
 ]
 
 RSI_CYCLES = (0.004, 0.012)  #: the interpolation cycles RSI runs in [s]
+
+
+def check_rsi_cycle(cycle: float) -> None:
+    """Refuse (naming ``--cycle-ms``) a cycle [s] RSI does not run in."""
+    if not any(abs(cycle - c) < 1e-9 for c in RSI_CYCLES):
+        raise InputError(
+            "RSI runs in a 4 ms or a 12 ms cycle", column="--cycle-ms", value=cycle * 1e3
+        )
+
+
 _AXES = ("A1", "A2", "A3", "A4", "A5", "A6")
 _POSE = ("X", "Y", "Z", "A", "B", "C")
 
@@ -130,10 +141,7 @@ class RsiDriver(UdpDriver):
         settle_cycles: int = 10,
         settle_tol: float = 1e-6,
     ) -> None:
-        if not any(abs(cycle - c) < 1e-9 for c in RSI_CYCLES):
-            raise InputError(
-                "RSI runs in a 4 ms or a 12 ms cycle", column="--cycle-ms", value=cycle * 1e3
-            )
+        check_rsi_cycle(cycle)
         needed = ["DEF_AIPos"] + (["DEF_RIst"] if config.mode == "pose" else [])
         for tag in needed:
             if not config.sends(tag):

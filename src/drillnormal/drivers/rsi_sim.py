@@ -31,7 +31,7 @@ from ..errors import InputError
 from ..ik import IKSolver
 from ..robots import Robot
 from ..spatial import rotation_from_abc, xyzabc_from_pose
-from .rsi import RSI_CYCLES, format_rsi_value, pose_from_rkorr
+from .rsi import check_rsi_cycle, format_rsi_value, pose_from_rkorr
 from .rsi_config import RsiConfig, RsiElement
 from .simulator import ControllerSimulator, RobotFaults
 
@@ -80,10 +80,7 @@ class RsiControllerSimulator(ControllerSimulator):
         bind: tuple[str, int] = ("127.0.0.1", 0),
         ipoc_start: int = 1_000_000,
     ) -> None:
-        if not any(abs(cycle - c) < 1e-9 for c in RSI_CYCLES):
-            raise InputError(
-                "RSI runs in a 4 ms or a 12 ms cycle", column="--cycle-ms", value=cycle * 1e3
-            )
+        check_rsi_cycle(cycle)
         super().__init__(
             robot,
             q,

@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InputError
+from ..sensors.simulator import check_fault_rates, draw_fault, fault_items
 from .udp import restore_switch_interval, switch_interval_for
 
 __all__ = ["ROBOT_FAULT_KINDS", "ControllerSimulator", "RobotFaults", "axis_map"]
@@ -53,17 +54,7 @@ class RobotFaults:
     silent_s: float = 0.2
 
     def __post_init__(self) -> None:
-        for kind, p in self.rates.items():
-            if kind not in ROBOT_FAULT_KINDS:
-                raise InputError(
-                    f"unknown robot fault {kind!r}; use one of {', '.join(ROBOT_FAULT_KINDS)}",
-                    column="--fault",
-                    value=kind,
-                )
-            if not 0.0 <= p <= 1.0:
-                raise InputError("a fault probability lies in [0, 1]", column="--fault", value=p)
-        if sum(self.rates.values()) > 1.0 + 1e-12:
-            raise InputError("fault probabilities sum to more than 1", column="--fault")
+        check_fault_rates(self.rates, ROBOT_FAULT_KINDS, "--fault")
         if not (self.late_s >= 0.0 and self.silent_s >= 0.0):
             raise InputError("late_s and silent_s must be >= 0", column="--fault")
 
@@ -72,25 +63,12 @@ class RobotFaults:
         """From ``kind=probability[,kind=probability...]`` specifications (later ones win)."""
         rates: dict[str, float] = {}
         for spec in specs:
-            for item in filter(None, (t.strip() for t in spec.split(","))):
-                kind, eq, value = item.partition("=")
-                try:
-                    p = float(value) if eq else float("nan")
-                except ValueError:
-                    p = float("nan")
-                if not np.isfinite(p):
-                    raise InputError(f"expected kind=probability, got {item!r}", column="--fault")
-                rates[kind.strip()] = p
+            rates.update(fault_items(spec, "--fault"))
         return cls(rates, **kwargs)
 
     def draw(self, rng: np.random.Generator) -> str | None:
         """The fault of the next cycle, or None (one uniform draw)."""
-        u, acc = rng.random(), 0.0
-        for kind, p in self.rates.items():
-            acc += p
-            if u < acc:
-                return kind
-        return None
+        return draw_fault(self.rates, rng)
 
 
 def axis_map(robot: Any, who: str = "the") -> tuple[np.ndarray, np.ndarray]:

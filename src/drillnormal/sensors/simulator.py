@@ -20,6 +20,7 @@ Fault kinds (:data:`FAULT_KINDS`), each applied to one reply:
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -85,30 +86,53 @@ class FaultPlan:
     down_s: float = 0.5
 
     def __post_init__(self) -> None:
-        for kind, p in self.rates.items():
-            if kind not in FAULT_KINDS:
-                raise InputError(
-                    f"unknown fault {kind!r}; use one of {', '.join(FAULT_KINDS)}",
-                    column="fault",
-                    value=kind,
-                )
-            if not 0.0 <= p <= 1.0:
-                raise InputError("a fault probability lies in [0, 1]", column="fault", value=p)
-        if sum(self.rates.values()) > 1.0 + 1e-12:
-            raise InputError(
-                "fault probabilities sum to more than 1", column="fault", value=self.rates
-            )
+        check_fault_rates(self.rates, FAULT_KINDS, "fault")
         if self.delay_s < 0.0 or self.down_s < 0.0:
             raise InputError("delay_s and down_s must be >= 0", column="fault")
 
     def draw(self, rng: np.random.Generator) -> str | None:
         """The fault of the next reply, or ``None`` for none (one uniform draw from ``rng``)."""
-        u, acc = rng.random(), 0.0
-        for kind, p in self.rates.items():
-            acc += p
-            if u < acc:
-                return kind
-        return None
+        return draw_fault(self.rates, rng)
+
+
+def check_fault_rates(rates: dict[str, float], kinds: Sequence[str], column: str) -> None:
+    """Refuse (naming ``column``) an unknown kind, a probability outside [0, 1], a sum above 1."""
+    for kind, p in rates.items():
+        if kind not in kinds:
+            raise InputError(
+                f"unknown fault {kind!r}; use one of {', '.join(kinds)}", column=column, value=kind
+            )
+        if not 0.0 <= p <= 1.0:
+            raise InputError("a fault probability lies in [0, 1]", column=column, value=p)
+    if sum(rates.values()) > 1.0 + 1e-12:
+        raise InputError("fault probabilities sum to more than 1", column=column, value=rates)
+
+
+def draw_fault(rates: dict[str, float], rng: np.random.Generator) -> str | None:
+    """One kind drawn with its probability (one uniform draw from ``rng``), or ``None``."""
+    u, acc = rng.random(), 0.0
+    for kind, p in rates.items():
+        acc += p
+        if u < acc:
+            return kind
+    return None
+
+
+def fault_items(body: str, column: str, spec: str | None = None) -> dict[str, float]:
+    """``kind=probability[,kind=probability...]`` -> ``{kind: probability}``."""
+    rates: dict[str, float] = {}
+    for item in filter(None, (t.strip() for t in body.split(","))):
+        kind, eq, value = item.partition("=")
+        try:
+            p = float(value) if eq else float("nan")
+        except ValueError:
+            p = float("nan")
+        if not math.isfinite(p):
+            raise InputError(
+                f"expected kind=probability, got {item!r}", column=column, value=spec or body
+            )
+        rates[kind.strip()] = p
+    return rates
 
 
 def parse_faults(
@@ -136,18 +160,9 @@ def parse_faults(
                 f"fault target {target!r} is not one of h1..h4", column="fault", value=spec
             )
         which = [names.index(target.strip())] if target else range(4)
-        for item in filter(None, (t.strip() for t in body.split(","))):
-            kind, eq, value = item.partition("=")
-            try:
-                p = float(value) if eq else float("nan")
-            except ValueError:
-                p = float("nan")
-            if not np.isfinite(p):
-                raise InputError(
-                    f"expected kind=probability, got {item!r}", column="fault", value=spec
-                )
+        for kind, p in fault_items(body, "fault", spec).items():
             for i in which:
-                rates[i][kind.strip()] = p
+                rates[i][kind] = p
     return [FaultPlan(r, delay_s, down_s) for r in rates]
 
 
