@@ -73,7 +73,11 @@ def _add_online(al: argparse.ArgumentParser) -> None:
         help="four times, h1..h4: the live sensors (/dev/ttyUSB0, socket://host:port, ...)",
     )
     g.add_argument("--cell", help="the cell the controller drives (bundled name or cell TOML)")
-    g.add_argument("--rsi-config", help="the RSI Ethernet configuration file (XML) in use")
+    g.add_argument(
+        "--rsi-config",
+        help="rsi: the controller's Ethernet configuration (XML): a file, or the bundled "
+        "'axis' (AK.A1..A6) or 'cartesian' (RKorr.X..C)",
+    )
     g.add_argument(
         "--egm-mode",
         choices=("joint", "pose"),
@@ -90,19 +94,21 @@ def _add_online(al: argparse.ArgumentParser) -> None:
         "--max-step-deg",
         type=float,
         default=0.01,
-        help="rotation per cycle, and per axis (default 0.01)",
+        help="rotation per cycle; in joint mode the step of the axis that moves most "
+        "(default 0.01)",
     )
     g.add_argument(
         "--max-correction-deg",
         type=float,
         default=5.0,
-        help="largest correction, and largest theta followed (default 5)",
+        help="largest correction: the tool's turn, in joint mode also any one axis; and the "
+        "largest theta followed (default 5)",
     )
     g.add_argument(
         "--max-correction-mm",
         type=float,
         default=2.0,
-        help="largest tip shift of a corrected pose (default 2)",
+        help="largest tip shift of a corrected pose from the start (default 2)",
     )
     g.add_argument(
         "--max-missed",
@@ -114,7 +120,15 @@ def _add_online(al: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--settle-s", type=float, default=10.0, help="longest wait for a settle [s] (default 10)"
     )
-    g.add_argument("--timeout", type=float, default=0.2, help="sensor reply timeout [s]")
+    g.add_argument(
+        "--connect-s",
+        type=float,
+        default=30.0,
+        help="longest wait for the controller's first message [s] (default 30)",
+    )
+    g.add_argument(
+        "--timeout", type=float, default=0.2, help="sensor reply timeout [s] (default 0.2)"
+    )
     g.add_argument("--model", default=SENSOR_MODEL, help=f"sensor model (default {SENSOR_MODEL})")
     g.add_argument("--log", help="a record per round (readings, theta, poses): .csv or .json")
     g.add_argument(
@@ -146,6 +160,12 @@ def run_align(args: argparse.Namespace) -> int:
         from .align_online import run_online
 
         return run_online(args)
+    if "://" in args.robot:
+        raise InputError(
+            "a controller is rsi://HOST:PORT (KUKA RSI) or egm://HOST:PORT (ABB EGM)",
+            column="--robot",
+            value=args.robot,
+        )
     if args.surface is None:
         raise InputError(
             "the simulated loop needs --surface (or give a controller: --robot rsi://... / "
@@ -166,7 +186,8 @@ def run_align(args: argparse.Namespace) -> int:
     ]
     if online_only:
         raise InputError(
-            f"{', '.join(online_only)} go with a controller (--robot rsi://... or egm://...)",
+            f"{', '.join(online_only)} {'goes' if len(online_only) == 1 else 'go'} with a "
+            "controller (--robot rsi://... or egm://...)",
             column=online_only[0],
         )
     return _run_simulated(args)

@@ -21,16 +21,17 @@ def _limits(args: argparse.Namespace) -> Any:
 
     from ..drivers.base import CorrectionLimits
 
-    for flag, value in (
-        ("--max-step-mm", args.max_step_mm),
-        ("--max-step-deg", args.max_step_deg),
-        ("--max-correction-deg", args.max_correction_deg),
-        ("--max-correction-mm", args.max_correction_mm),
-        ("--settle-s", args.settle_s),
-        ("--timeout", args.timeout),
+    for flag, value, top in (
+        ("--max-step-mm", args.max_step_mm, 1.0),
+        ("--max-step-deg", args.max_step_deg, 0.1),
+        ("--max-correction-deg", args.max_correction_deg, 20.0),
+        ("--max-correction-mm", args.max_correction_mm, 10.0),
+        ("--settle-s", args.settle_s, 600.0),
+        ("--connect-s", args.connect_s, 3600.0),
+        ("--timeout", args.timeout, 60.0),
     ):
-        if not (math.isfinite(value) and value > 0):
-            raise InputError("must be a positive number", column=flag, value=value)
+        if not (math.isfinite(value) and 0 < value <= top):
+            raise InputError(f"must be a number in (0, {top:g}]", column=flag, value=value)
     if args.max_missed < 1:
         raise InputError("must be an integer >= 1", column="--max-missed", value=args.max_missed)
     return CorrectionLimits(
@@ -57,6 +58,17 @@ def _check_flags(args: argparse.Namespace) -> None:
         )
     if args.cycle_ms is not None and not (math.isfinite(args.cycle_ms) and args.cycle_ms > 0):
         raise InputError("must be a positive time [ms]", column="--cycle-ms", value=args.cycle_ms)
+    for flag, given in (("--pty", args.pty), ("--noise-mm", args.noise_mm is not None)):
+        if given:
+            raise InputError(
+                f"{flag} is for the simulated loop; online, the sensors are --url", column=flag
+            )
+    if args.check_block is not None and not (
+        math.isfinite(args.check_block) and 0.0 <= args.check_block <= 45.0
+    ):
+        raise InputError(
+            "a block angle in [0, 45] deg", column="--check-block", value=args.check_block
+        )
 
 
 def run_online(args: argparse.Namespace) -> int:
@@ -91,16 +103,19 @@ def run_online(args: argparse.Namespace) -> int:
                 limits=limits,
             ) as driver,
         ):
-            mover = DriverMover(driver, robot, settle_timeout=args.settle_s)
+            mover = DriverMover(
+                driver, robot, settle_timeout=args.settle_s, connect_timeout=args.connect_s
+            )
 
             def read() -> Any:
                 return bus.read(args.samples)
 
             if args.check_block is not None:
-                return _run_check(args, head, read, driver, check_block)
+                out, code = _run_check(args, head, read, mover, check_block)
+                return _finish(args, plan, out, log_kind, code)
             if args.dry_run:
-                driver.hold("dry run: nothing commanded")
-                return _run_dry(args, head, read, mover)
+                out, code = _run_dry(args, head, read, mover)
+                return _finish(args, plan, out, log_kind, code)
             result = online_align(
                 head,
                 read,
@@ -123,10 +138,30 @@ def run_online(args: argparse.Namespace) -> int:
     return 0 if result.converged else 1
 
 
-def _run_check(args: argparse.Namespace, head: Any, read: Any, driver: Any, check: Any) -> int:
+def _finish(args: argparse.Namespace, plan: Any, out: dict[str, Any], kind: Any, code: int) -> int:
+    """Write the ``--log`` of a check or a dry run (its one record) and return ``code``."""
+    if args.log:
+        import json
+
+        from ._common import to_jsonable
+
+        if kind == "json":
+            text = json.dumps(to_jsonable(out), indent=2) + "\n"
+        else:
+            keys = [k for k, v in out.items() if not isinstance(v, (list, dict))]
+            text = ",".join(keys) + "\n" + ",".join(str(out[k]) for k in keys) + "\n"
+        plan.write(args.log, text)
+        plan.commit()
+    return code
+
+
+def _run_check(
+    args: argparse.Namespace, head: Any, read: Any, mover: Any, check: Any
+) -> tuple[dict[str, Any], int]:
     import numpy as np
 
-    driver.hold("block check: nothing commanded")
+    mover.current()  # the controller is there, and it is this cell
+    mover.driver.hold("block check: nothing commanded")
     res = check(head, read, np.deg2rad(args.check_block))
     out = {
         "check_block_deg": args.check_block,
@@ -143,10 +178,12 @@ def _run_check(args: argparse.Namespace, head: Any, read: Any, driver: Any, chec
             f"block {args.check_block:g} deg: theta {out['theta_deg']:.4f} deg "
             f"(limit {out['limit_deg']:.3f} deg) {verdict}"
         )
-    return 0 if res.ok else 1
+    return out, 0 if res.ok else 1
 
 
-def _run_dry(args: argparse.Namespace, head: Any, read: Any, mover: Any) -> int:
+def _run_dry(
+    args: argparse.Namespace, head: Any, read: Any, mover: Any
+) -> tuple[dict[str, Any], int]:
     """One reading, the corrected pose and the axis target; nothing commanded."""
     import numpy as np
 
@@ -154,6 +191,7 @@ def _run_dry(args: argparse.Namespace, head: Any, read: Any, mover: Any) -> int:
     from ..posture import target_pose
 
     T = mover.current()
+    mover.driver.hold("dry run: nothing commanded")
     rs = read()
     est = estimate_normal(head, rs.h)
     out: dict[str, Any] = {
@@ -182,7 +220,7 @@ def _run_dry(args: argparse.Namespace, head: Any, read: Any, mover: Any) -> int:
                 "abc_deg",
                 np.round(out["target_abc_deg"], 5),
             )
-    return 0 if est.ok[0] else 1
+    return out, 0 if est.ok[0] else 1
 
 
 def _driver_record(driver: Any) -> dict[str, Any]:

@@ -12,7 +12,14 @@ import time
 from typing import Any
 
 from ..errors import InputError
-from ._common import add_json_flag, check_int_flags, default_head_path, load_cell_flag, print_json
+from ._common import (
+    add_json_flag,
+    check_int_flags,
+    default_head_path,
+    flags_for,
+    load_cell_flag,
+    print_json,
+)
 from .catalog import COMMANDS
 from .sensors import SURFACE_HELP, optional_non_negative
 
@@ -33,7 +40,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="HOST:PORT",
         help="where the PC side listens (the address given to align --robot)",
     )
-    sim.add_argument("--rsi-config", help="rsi: the Ethernet configuration file (XML)")
+    sim.add_argument(
+        "--rsi-config",
+        help="rsi (required): the Ethernet configuration: 'axis', 'cartesian' or a file (XML)",
+    )
     sim.add_argument(
         "--egm-mode",
         choices=("joint", "pose"),
@@ -66,11 +76,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     check_int_flags(r)
 
 
-def _address(text: str, flag: str) -> tuple[str, int]:
+def _address(text: str, flag: str, lowest: int = 0) -> tuple[str, int]:
+    """``HOST:PORT`` with a host that resolves and a port from ``lowest`` to 65535."""
+    import socket
+
     host, sep, port = text.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise InputError("expected HOST:PORT", column=flag, value=text)
-    return host.strip("[]"), int(port)
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not lowest <= int(port) <= 65535:
+        raise InputError(f"expected HOST:PORT, PORT {lowest}..65535", column=flag, value=text)
+    try:
+        socket.getaddrinfo(host, int(port), type=socket.SOCK_DGRAM)
+    except socket.gaierror as exc:
+        raise InputError(f"unknown host {host!r} ({exc.strerror})", column=flag) from exc
+    return host, int(port)
 
 
 def _start_q(args: argparse.Namespace, robot: Any) -> Any:
@@ -91,7 +109,11 @@ def run_simulate(args: argparse.Namespace) -> int:
     from ..drivers.connect import start_simulator
     from ..drivers.simulator import RobotFaults
 
-    pc = _address(args.pc, "--pc")
+    pc = _address(args.pc, "--pc", lowest=1)
+    if args.protocol == "egm" and args.rsi_config is not None:
+        raise InputError("--rsi-config goes with rsi", column="--rsi-config")
+    if args.protocol == "rsi" and args.egm_mode is not None:
+        raise InputError("--egm-mode goes with egm", column="--egm-mode")
     if not (args.cycle_ms > 0 and args.cycle_ms < 1e4):
         raise InputError("must be a positive time [ms]", column="--cycle-ms", value=args.cycle_ms)
     duration = optional_non_negative(args.duration, "--duration")
@@ -102,54 +124,74 @@ def run_simulate(args: argparse.Namespace) -> int:
         head = load_head(default_head_path(args.head))
     robot = load_cell_flag(args.cell, head=head)
     q0 = _start_q(args, robot)
+    from ..drivers.simulator import axis_map
+
+    with flags_for(cell="--cell", axes="--cell", robot="--cell"):
+        axis_map(robot, f"the {args.protocol.upper()}")  # a 6-axis arm, before anything starts
+    if args.protocol == "rsi":
+        from ..drivers.connect import rsi_config_path
+        from ..drivers.rsi_config import read_rsi_config
+
+        if args.rsi_config is None:
+            raise InputError(
+                "the RSI simulator needs --rsi-config (axis, cartesian or a file)",
+                column="--rsi-config",
+            )
+        read_rsi_config(rsi_config_path(args.rsi_config))
     faults = RobotFaults.parse(args.fault)
     scene = sensors = None
     if args.surface is not None:
         scene, sensors = _start_sensors(args, robot, q0, head)
-    try:
-        sim = start_simulator(
-            args.protocol,
-            robot,
-            q0,
-            pc,
-            rsi_config=args.rsi_config,
-            cycle=args.cycle_ms * 1e-3,
-            faults=faults,
-            seed=args.seed,
-            on_pose=None if scene is None else scene.set_pose,
-            egm_mode=args.egm_mode,
-        )
-    except BaseException:
-        if sensors is not None:
-            sensors.close()
-        raise
     stop = threading.Event()
     previous = {
         sig: signal.signal(sig, lambda *_: stop.set())
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
     }
+    end = None if duration is None else time.monotonic() + duration
+    sessions: list[Any] = []
     try:
         _announce(args, pc, sensors)
-        end = None if duration is None else time.monotonic() + duration
-        while not stop.wait(0.05) and sim.stopped is None:
-            if end is not None and time.monotonic() >= end:
-                break
+        q = q0
+        while not stop.is_set() and (end is None or time.monotonic() < end):
+            sim = start_simulator(
+                args.protocol,
+                robot,
+                q,
+                pc,
+                rsi_config=args.rsi_config,
+                cycle=args.cycle_ms * 1e-3,
+                faults=faults,
+                seed=args.seed + len(sessions),
+                on_pose=None if scene is None else scene.set_pose,
+                egm_mode=args.egm_mode,
+            )
+            sessions.append(sim)
+            try:
+                while not stop.wait(0.05) and sim.stopped is None:
+                    if end is not None and time.monotonic() >= end:
+                        break
+            finally:
+                sim.close()
+            if sim.stopped is not None:  # the PC went away: the next correction starts here
+                print(f"session {len(sessions)} ended: {sim.stopped}", file=sys.stderr)
+                q = sim.q
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        sim.close()
         if sensors is not None:
             sensors.close()
     stats = {
-        "sent": sim.sent,
-        "answered_in_cycle": sim.answered_in_cycle,
-        "late": sim.late,
-        "wrong_counter": sim.wrong_counter,
-        "max_joint_step_deg": float(sim.max_joint_step) * 180.0 / 3.141592653589793,
-        "stopped": sim.stopped,
+        "sessions": len(sessions),
+        "sent": sum(m.sent for m in sessions),
+        "answered_in_cycle": sum(m.answered_in_cycle for m in sessions),
+        "late": sum(m.late for m in sessions),
+        "wrong_counter": sum(m.wrong_counter for m in sessions),
+        "max_joint_step_deg": max((m.max_joint_step for m in sessions), default=0.0)
+        * 180.0
+        / 3.141592653589793,
     }
     print(", ".join(f"{k} {v}" for k, v in stats.items()), file=sys.stderr)
-    return 1 if sim.stopped else 0
+    return 0
 
 
 def _start_sensors(args: argparse.Namespace, robot: Any, q0: Any, head: Any) -> tuple[Any, Any]:

@@ -281,7 +281,9 @@ class EgmDriver(UdpDriver):
         mode: ``"joint"`` (planned joints: the caller gives axis targets) or ``"pose"``
             (planned TCP poses in the robot's base frame).
         cycle: the EGM cycle [s], 0.004 to 0.250 (the missed-cycle watchdog counts in it).
-        limits, settle_cycles, settle_tol: as :class:`~drillnormal.drivers.udp.UdpDriver`.
+        limits: ramp and watchdog limits.
+        **options: ``settle_cycles``, ``settle_tol``, ``follow_tol``, ``max_lag`` of
+            :class:`~drillnormal.drivers.udp.UdpDriver`.
 
     Attributes:
         seqno: the header ``seqno`` of the next answer (0 at the start, +1 per answer).
@@ -297,8 +299,7 @@ class EgmDriver(UdpDriver):
         mode: str = "joint",
         cycle: float = 0.004,
         limits: CorrectionLimits | None = None,
-        settle_cycles: int = 10,
-        settle_tol: float = 1e-6,
+        **options: Any,
     ) -> None:
         check_egm_cycle(cycle)
         # the thread starts in UdpDriver.__init__: everything it reads is set before
@@ -311,8 +312,7 @@ class EgmDriver(UdpDriver):
             mode=mode,
             cycle=cycle,
             limits=limits,
-            settle_cycles=settle_cycles,
-            settle_tol=settle_tol,
+            **options,
         )
 
     def _parse(self, data: bytes, t_rx: float) -> EgmState:

@@ -104,6 +104,8 @@ class DriverMover:
         robot: the cell's :class:`~drillnormal.robots.Robot` (its tool frame is the drill tip;
             the controller's active tool and base are the same frames).
         settle_timeout: longest wait for a correction to settle [s].
+        connect_timeout: longest wait for the controller's first message [s].
+        model_tol: the cell and the controller must agree on the TCP within this [m, rad].
         solve: ``solve(robot, T, q) -> IKResult``-like (``.q``, ``.converged``, ``.reason``);
             default: one :class:`drillnormal.ik.IKSolver` of the cell, reused.
     """
@@ -112,8 +114,22 @@ class DriverMover:
     robot: Any
     settle_timeout: float = 10.0
     solve: Callable[[Any, pin.SE3, np.ndarray], Any] | None = None
+    connect_timeout: float = 30.0
+    model_tol: float = 1e-3
     records: list[MoveRecord] = field(default_factory=list)
     _ik: Any = field(default=None, init=False, repr=False)
+    _T_start: pin.SE3 | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        external = [a.axis for a in getattr(self.robot, "axes", ()) if not a.axis.startswith("A")]
+        if external or int(self.robot.nq) != 6:
+            raise InputError(
+                f"the online loop drives a 6-axis arm; cell {self.robot.name!r} has "
+                f"{self.robot.nq} coordinates"
+                + (f" and external axes {external}" if external else ""),
+                column="--cell",
+                value=self.robot.name,
+            )
 
     def _solver(self) -> Callable[[Any, pin.SE3, np.ndarray], Any]:
         """The project's IK, built once (building one costs more than the waypoints' solves:
@@ -132,8 +148,42 @@ class DriverMover:
         return pin.SE3(self.robot.fk_tool(model_q(self.robot, state.q)))
 
     def current(self) -> pin.SE3:
-        """The tool pose now (waits for the controller's first message)."""
-        return self.reached(self.driver.state())
+        """The tool pose now (waits up to ``connect_timeout`` for the controller's first
+        message). The first time, the cell is checked against the controller: the TCP pose it
+        reports must be the model's at the axes it reports, within ``model_tol`` [m, rad]."""
+        state = self.driver.state(self.connect_timeout)
+        if self._T_start is None:
+            self._T_start = self._check_model(state)
+        return self.reached(state)
+
+    def _check_model(self, state: RobotState) -> pin.SE3:
+        T_model = pin.SE3(self.robot.fk_tool(model_q(self.robot, state.q)))
+        if state.T_base_tcp is not None:
+            T = pin.SE3(state.T_base_tcp)
+            shift = float(np.linalg.norm(T.translation - T_model.translation))
+            turn = float(np.linalg.norm(pin.log3(T_model.rotation.T @ T.rotation)))
+            if shift > self.model_tol or turn > self.model_tol:
+                reason = (
+                    f"the controller's TCP is {shift * 1e3:.2f} mm and {np.rad2deg(turn):.3f} deg "
+                    f"from cell {self.robot.name!r}'s tool at the axes it reports: not this "
+                    "cell, tool or base (the controller's active tool and base must be the "
+                    "cell's)"
+                )
+                self.driver.hold(reason)
+                raise InputError(reason, column="--cell", value=self.robot.name)
+        return T_model
+
+    def _check_shift(self, T_base_target: pin.SE3) -> None:
+        limits = getattr(self.driver, "limits", None)
+        bound = getattr(limits, "max_correction", None)
+        if self._T_start is None or bound is None:
+            return
+        shift = float(np.linalg.norm(T_base_target.translation - self._T_start.translation))
+        if shift > bound + 1e-12:
+            raise InputError(
+                f"a tip shift of {shift * 1e3:.3f} mm exceeds the limit of {bound * 1e3:.3f} mm",
+                column="--max-correction-mm",
+            )
 
     def joint_path(self, T_base_target: pin.SE3) -> np.ndarray:
         """Axis waypoints (k, 6) [rad] from where the robot is to ``T_base_target``: the IK of
@@ -157,6 +207,7 @@ class DriverMover:
         path = None
         try:
             if self.driver.mode == "joint":
+                self._check_shift(T_base_target)
                 path = self.joint_path(T_base_target)
                 self.driver.command_joints(path)
             else:

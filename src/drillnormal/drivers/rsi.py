@@ -121,8 +121,8 @@ class RsiDriver(UdpDriver):
             ``DEF_RIst`` for pose corrections); its ``RECEIVE`` tags make the answer.
         cycle: the interpolation cycle, 0.004 or 0.012 [s].
         limits: ramp and watchdog limits.
-        settle_cycles: messages in a row without motion that count as settled.
-        settle_tol: motion per message under which the robot counts as still [rad | m].
+        **options: ``settle_cycles``, ``settle_tol``, ``follow_tol``, ``max_lag`` of
+            :class:`~drillnormal.drivers.udp.UdpDriver`.
 
     The mode is the configuration's: ``"joint"`` (``AK``) or ``"pose"`` (``RKorr``).
     :attr:`RobotState.q` holds the controller's axes A1..A6 [rad].
@@ -138,8 +138,7 @@ class RsiDriver(UdpDriver):
         *,
         cycle: float = 0.004,
         limits: CorrectionLimits | None = None,
-        settle_cycles: int = 10,
-        settle_tol: float = 1e-6,
+        **options: Any,
     ) -> None:
         check_rsi_cycle(cycle)
         needed = ["DEF_AIPos"] + (["DEF_RIst"] if config.mode == "pose" else [])
@@ -167,8 +166,7 @@ class RsiDriver(UdpDriver):
             mode=config.mode,
             cycle=cycle,
             limits=limits,
-            settle_cycles=settle_cycles,
-            settle_tol=settle_tol,
+            **options,
         )
 
     def set_value(self, tag: str, value: float | str) -> None:

@@ -26,6 +26,10 @@ from .base import CorrectionLimits, DriverStopped, JointRamp, PoseRamp, RobotSta
 
 __all__ = ["UdpDriver", "parse_address", "restore_switch_interval", "switch_interval_for"]
 
+SETTLE_TOL = float(np.deg2rad(0.001))  #: axis motion per message of a robot standing still [rad]
+FOLLOW_TOL = float(np.deg2rad(0.01))  #: a settled robot's largest distance to the target [rad]
+MAX_LAG = float(np.deg2rad(1.0))  #: a moving robot's largest lag behind the value sent [rad]
+
 _switching: list[float] = []  # the interpreter's switch interval before the first driver
 
 
@@ -57,12 +61,12 @@ def parse_address(url: str, scheme: str) -> tuple[str, int]:
     prefix = f"{scheme}://"
     if not url.startswith(prefix):
         raise InputError(
-            f"a {scheme} robot is given as {prefix}HOST:PORT", column="--robot", value=url
+            f"a controller's address is {prefix}HOST:PORT", column="--robot", value=url
         )
     host, sep, port = url[len(prefix) :].rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
         raise InputError(
-            f"a {scheme} robot is given as {prefix}HOST:PORT", column="--robot", value=url
+            f"a controller's address is {prefix}HOST:PORT", column="--robot", value=url
         )
     return host.strip("[]"), int(port)
 
@@ -76,7 +80,13 @@ class UdpDriver:
         cycle: the controller's cycle [s] (the missed-cycle watchdog counts in it).
         limits: ramp and watchdog limits.
         settle_cycles: messages in a row without motion that count as settled.
-        settle_tol: motion per message under which the robot counts as still [rad | m].
+        settle_tol: axis motion per message under which the robot counts as still [rad]
+            (0.001 deg: above an encoder's jitter, far below a ramp step).
+        follow_tol: once settled, the robot must stand this close to the correction sent [rad]
+            (0.01 deg; in pose mode 1 mm of tip counts as 1 deg), else the driver holds: the
+            controller does not apply what it is sent (a wrong correction mode or frame).
+        max_lag: the robot may lag this far behind the value sent while it moves [rad] (1 deg),
+            else the driver holds.
     """
 
     scheme = "udp"
@@ -90,7 +100,9 @@ class UdpDriver:
         cycle: float,
         limits: CorrectionLimits | None = None,
         settle_cycles: int = 10,
-        settle_tol: float = 1e-6,
+        settle_tol: float = SETTLE_TOL,
+        follow_tol: float = FOLLOW_TOL,
+        max_lag: float = MAX_LAG,
     ) -> None:
         if mode not in ("joint", "pose"):
             raise InputError("mode is 'joint' or 'pose'", column="mode", value=mode)
@@ -99,6 +111,7 @@ class UdpDriver:
         self.mode, self.cycle = mode, float(cycle)
         self.limits = limits or CorrectionLimits()
         self.settle_cycles, self.settle_tol = int(settle_cycles), float(settle_tol)
+        self.follow_tol, self.max_lag = float(follow_tol), float(max_lag)
         self._sock = socket.socket(
             socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_DGRAM
         )
@@ -156,7 +169,12 @@ class UdpDriver:
             while self._state is None and not self._lost:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise DriverStopped(f"no message from the robot on {self.url} in {timeout:g} s")
+                    bad = (
+                        f" ({self.malformed} datagrams that did not read)" if self.malformed else ""
+                    )
+                    raise DriverStopped(
+                        f"no message from the robot on {self.url} in {timeout:g} s{bad}"
+                    )
                 self._lock.wait(left)
             if self._lost or self._state is None:
                 raise DriverStopped(self._stopped or "robot lost")
@@ -193,6 +211,15 @@ class UdpDriver:
                 ramp = self.joint_ramp if self.mode == "joint" else self.pose_ramp
                 if ramp is not None and ramp.done and self._still >= self.settle_cycles:
                     assert self._state is not None
+                    gap = self._gap(self._state, target=True)
+                    if gap > self.follow_tol:
+                        reason = (
+                            f"the robot stands {np.rad2deg(gap):.4f} deg from the correction "
+                            f"sent (at most {np.rad2deg(self.follow_tol):.4f} deg): it does not "
+                            "follow (is the controller's correction mode the driver's?)"
+                        )
+                        self._hold(reason)
+                        raise DriverStopped(reason)
                     return self._state
                 left = deadline - time.monotonic()
                 if left <= 0:
@@ -233,23 +260,19 @@ class UdpDriver:
         self._lock.notify_all()
 
     def _run(self) -> None:
-        missed = 0
+        t_peer = 0.0  # when the controller's last message came
         while not self._closing:
             try:
                 data, sender = self._sock.recvfrom(65535)
             except TimeoutError:
-                if self._peer is not None:
-                    missed += 1
-                    if missed > self.limits.max_missed:
-                        with self._lock:
-                            self._lost = True
-                            self._hold(f"robot lost: {missed} cycles without a message")
+                self._watch(t_peer)
                 continue
             except OSError:
                 return
             t_rx = time.monotonic()
             if self._peer is not None and sender != self._peer:
                 self.ignored += 1
+                self._watch(t_peer)  # someone else's datagrams do not keep the robot alive
                 continue
             try:
                 state = self._parse(data, t_rx)
@@ -260,7 +283,7 @@ class UdpDriver:
                         continue  # not our controller yet: ignore
                     self._hold(f"malformed packet from the robot: {exc}")
                 continue
-            missed = 0
+            t_peer = t_rx
             with self._lock:
                 if self._peer is None:
                     self._peer = sender
@@ -281,6 +304,17 @@ class UdpDriver:
             self.latencies.append(time.monotonic() - t_rx)
             self.answered += 1
 
+    def _watch(self, t_peer: float) -> None:
+        """Report the robot lost once more than ``max_missed`` cycles passed since its last
+        message."""
+        if self._peer is None or self._lost:
+            return
+        missed = int((time.monotonic() - t_peer) / self.cycle)
+        if missed > self.limits.max_missed:
+            with self._lock:
+                self._lost = True
+                self._hold(f"robot lost: {missed} cycles without a message")
+
     def _start(self, state: RobotState) -> None:
         """The first message: the ramps start where the robot is."""
         self.joint_ramp = JointRamp(state.q, self.limits)
@@ -294,16 +328,30 @@ class UdpDriver:
             return  # a duplicate or an older message: answered, not taken as the state
         if old is not None:
             moved = float(np.max(np.abs(state.q - old.q)))
-            if state.T_base_tcp is not None and old.T_base_tcp is not None:
-                moved = max(
-                    moved,
-                    float(
-                        np.linalg.norm(state.T_base_tcp.translation - old.T_base_tcp.translation)
-                    ),
-                )
             self._still = self._still + 1 if moved < self.settle_tol else 0
+        lag = self._gap(state)
+        if lag > self.max_lag and self._stopped is None:
+            self._hold(
+                f"the robot does not follow the correction: it is {np.rad2deg(lag):.3f} deg "
+                f"behind what was sent (at most {np.rad2deg(self.max_lag):.3f} deg)"
+            )
         self._state = state
         self._lock.notify_all()
+
+    def _gap(self, state: RobotState, target: bool = False) -> float:
+        """How far the robot's message is from what was sent (or from the target) [rad]: the
+        largest axis in joint mode; in pose mode the turn, with 1 mm of tip counted as 1 deg."""
+        if self.mode == "joint":
+            if self.joint_ramp is None:
+                return 0.0
+            q = self.joint_ramp.q_target if target else self.joint_ramp.q_sent
+            return float(np.max(np.abs(state.q - q)))
+        if self.pose_ramp is None or state.T_base_tcp is None:
+            return 0.0
+        T = self.pose_ramp.T_target if target else self.pose_ramp.T_sent
+        turn = float(np.linalg.norm(pin.log3(T.rotation.T @ state.T_base_tcp.rotation)))
+        shift = float(np.linalg.norm(T.translation - state.T_base_tcp.translation))
+        return max(turn, float(np.deg2rad(shift * 1e3)))
 
     def _next(self) -> np.ndarray | pin.SE3:
         """The ramp's next value (the value sent last while holding, and again for a duplicate
