@@ -311,3 +311,13 @@ def test_a_dry_run_writes_its_log(tmp_path, capsys):
     rec = json.loads(log.read_text())
     assert rec["dry_run"] is True and rec["waypoints"] >= 1
     assert rec["theta_deg"] == pytest.approx(1.0, abs=0.05)
+
+
+@pytest.mark.parametrize("url", ["socket://x", "socket://127.0.0.1:99999", "rfc2217://:5"])
+def test_a_sensor_url_without_host_or_port_exits_2(url, capsys):
+    from drillnormal.cli import main
+
+    others = [a for i in range(3) for a in ("--url", f"socket://127.0.0.1:{40001 + i}")]
+    assert main(["sensors", "read", "--url", url, *others]) == 2
+    err = capsys.readouterr().err
+    assert "--url" in err and "HOST:PORT" in err and "Traceback" not in err

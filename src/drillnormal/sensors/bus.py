@@ -272,6 +272,24 @@ class _Link:
         return Exchange(None, "timeout", time.time())
 
 
+def _check_network_url(url: str) -> None:
+    """A ``socket://`` or ``rfc2217://`` URL names a host and a port 1..65535."""
+    from urllib.parse import urlsplit
+
+    scheme = url.partition("://")[0].lower()
+    if scheme not in ("socket", "rfc2217"):
+        return
+    parts = urlsplit(url)
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if not parts.hostname or port is None or not 1 <= port <= 65535:
+        raise InputError(
+            f"a {scheme}:// URL is {scheme}://HOST:PORT with PORT 1..65535", column="url", value=url
+        )
+
+
 class SensorBus:
     """Four sensors on four pyserial URLs (``h1`` .. ``h4`` in that order).
 
@@ -311,6 +329,7 @@ class SensorBus:
         if not timeout > 0.0:
             raise InputError("timeout must be > 0", column="timeout", value=timeout)
         for url in urls:  # a malformed URL is bad input, not a sensor that went away
+            _check_network_url(url)
             try:
                 port = serial.serial_for_url(url, baudrate=baudrate, do_not_open=True)
                 if hasattr(port, "from_url"):  # socket:// and rfc2217:// check host and port here
@@ -318,8 +337,9 @@ class SensorBus:
             except (
                 ValueError,
                 KeyError,
+                TypeError,
                 serial.SerialException,
-            ) as exc:  # pyserial 3.5 can raise KeyError here
+            ) as exc:  # pyserial 3.5 can raise KeyError (and TypeError) here
                 raise InputError(
                     f"not a usable serial URL: {exc}", column="url", value=url
                 ) from None
