@@ -12,7 +12,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bench posture``."""
     p = sub.add_parser(
         "posture",
-        help="stiffness-planned postures vs the programmed spin and a 0.5 deg brute-force sweep",
+        help="stiffness-planned postures vs the programmed spin and a brute-force sweep "
+        "(0.05 deg; on a track cell 10 mm too)",
     )
     p.add_argument("--cell", default="kr210_side", help="a cell with [joint_stiffness]")
     p.add_argument("--n", type=int, default=20, help="targets (default 20)")

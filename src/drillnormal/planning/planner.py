@@ -26,9 +26,12 @@ programmed spin), then Brent's bounded minimization to ``tolerance`` around the 
 in turn, checking the clearance at the refined optimum (the expensive test) until one passes;
 when the refined optimum does not clear but its grid point does, the optimum lies on the
 clearance limit, found by bisection to ``tolerance``. On a track cell the closed form's reach
-gives the track interval where the elbow keeps its margin (:meth:`SingularityModel.track_interval`);
-a grid of at most ``track_step`` over it at the best spin, Brent's method around the best track
-point, then the spin refined again there (:data:`TRACK_ROUNDS` rounds). Along a program with
+gives every run of track positions where the elbow keeps its margin
+(:meth:`SingularityModel.track_intervals`; a target near the shoulder is reached from both sides
+of it); a grid of at most ``track_step`` over each at the best spin, the admissible ends of the
+grid's admissible runs (joint margins, reach) by bisection, Brent's method around the best
+track point that clears, the clearance limit by bisection when the refined one does not clear,
+then the spin refined again there (:data:`TRACK_ROUNDS` rounds). Along a program with
 ``max_spin_step`` (default 30°), the grid choice is made jointly by dynamic programming
 (:mod:`drillnormal.planning.smoothing`), then each spin is refined inside the window its
 neighbours leave; on a track cell each target is planned inside the window its predecessor
@@ -601,48 +604,56 @@ class PosturePlanner:
                 return found
         return None
 
-    def _track_grid(self, e0: float, interval: Window | None) -> list[float]:
-        """Track positions at most ``track_step`` apart over ``interval`` (default: the limits
-        within ``track_range`` of ``e0``), ``e0`` first, then outward."""
+    def _track_grid(self, e0: float, runs: Sequence[Window] | None) -> list[float]:
+        """Track positions at most ``track_step`` apart over each of ``runs`` (its ends
+        included; default: the limits), within ``track_range`` of ``e0``; ``e0`` first, then
+        outward."""
         o, k = self.options, self.track_coordinate
         assert k is not None
         lo = max(float(self.robot.lower[k]), e0 - o.track_range)
         hi = min(float(self.robot.upper[k]), e0 + o.track_range)
-        if interval is not None:
-            lo, hi = max(lo, interval[0]), min(hi, interval[1])
-        if hi < lo:
-            return [e0]
-        n = max(1, int(math.ceil((hi - lo) / o.track_step - 1e-9)))
-        values = {float(v) for v in np.linspace(lo, hi, n + 1)} | {e0}
+        values = {e0}
+        for a, b in [(lo, hi)] if runs is None else runs:
+            a, b = max(lo, a), min(hi, b)
+            if b < a:
+                continue
+            n = max(1, int(math.ceil((b - a) / o.track_step - 1e-9)))
+            values |= {float(v) for v in np.linspace(a, b, n + 1)}
         return sorted(values, key=lambda e: (abs(e - e0), e))
 
     def _search_track(self, T: pin.SE3, found: _Found, bounds: Window, e0: float) -> _Found:
-        """Rounds of: the track over its admissible interval at the spin found (a grid, then
-        Brent's method around its best point), then the spin refined at that track."""
+        """Rounds of: the track over every run of it where the elbow keeps its margin (the
+        closed form's reach, :meth:`SingularityModel.track_intervals`) at the spin found -- a
+        grid, the admissible ends of its admissible runs (joint margins, reach), then Brent's
+        method around the best grid point that clears, or the clearance limit when the refined
+        optimum does not clear --, then the spin refined at that track."""
         o = self.options
+        k = self.track_coordinate
+        assert k is not None
         for _ in range(TRACK_ROUNDS):
             p, _c = found
             assert p.q is not None and p.track is not None
-            k = self.track_coordinate
-            assert k is not None
-            interval = self.singular.track_interval(
-                p.q, T, k, o.singularity_margin, 2.0 * o.track_range + abs(p.track - e0)
-            )
-            tracks = self._track_grid(e0, interval)
+            span = 2.0 * o.track_range + abs(p.track - e0)
+            runs = self.singular.track_intervals(p.q, T, k, o.singularity_margin, span)
+            tracks = self._track_grid(e0, runs)
             points = self._track_points(T, p, tracks)
+            points += self._track_edges(T, points)
             best = found
-            ordered = sorted(tracks)
+            ordered = sorted({_track_of(q) for q in points})
             for cand in _ranked(points):
                 if cand.value >= best[0].value:
                     break
                 if not self._clears(cand, T):
                     continue
                 best = (cand, self._clearance(cand, T))
-                i = ordered.index(cand.track)  # type: ignore[arg-type]
+                i = ordered.index(_track_of(cand))
                 low, high = ordered[max(i - 1, 0)], ordered[min(i + 1, len(ordered) - 1)]
                 fine = self._refine_track(T, cand, low, high)
-                if fine is not cand and self._clears(fine, T):
-                    best = (fine, self._clearance(fine, T))
+                if fine is not cand:
+                    if not self._clears(fine, T):  # the optimum lies on the clearance limit
+                        fine = self._track_boundary(T, cand, fine)
+                    if fine is not cand and fine.value < cand.value:
+                        best = (fine, self._clearance(fine, T))
                 break
             p = best[0]
             low, high = max(p.spin - o.grid_step, bounds[0]), min(p.spin + o.grid_step, bounds[1])
@@ -653,6 +664,50 @@ class PosturePlanner:
                 break
             found = best
         return found
+
+    def _at_track(self, T: pin.SE3, ref: Point, e: float) -> Point:
+        """The posture at ``ref``'s spin and track ``e``, continued from ``ref``'s."""
+        assert ref.q is not None
+        return self.measure(Point(ref.spin, e, self.family(T, ref.q, e)(ref.spin, ref.q)))
+
+    def _track_edges(self, T: pin.SE3, points: Sequence[Point]) -> list[Point]:
+        """The admissible ends (to ``tolerance``, by bisection) of the track grid's admissible
+        runs where the objective falls toward the end: an optimum on a joint-margin limit or
+        the reach, which the grid and Brent's method inside the run would miss."""
+        ordered = sorted(points, key=_track_of)
+        good = [p.q is not None and math.isfinite(p.value) for p in ordered]
+        out = []
+        for i, p in enumerate(ordered):
+            if not good[i]:
+                continue
+            for j, k in ((i - 1, i + 1), (i + 1, i - 1)):
+                if not 0 <= j < len(ordered) or good[j]:
+                    continue
+                if 0 <= k < len(ordered) and good[k] and ordered[k].value <= p.value:
+                    continue  # rising toward the end: no optimum there
+                inside, outside = p, _track_of(ordered[j])
+                while abs(outside - _track_of(inside)) > self.options.tolerance:
+                    e = 0.5 * (_track_of(inside) + outside)
+                    point = self._at_track(T, inside, e)
+                    if point.q is not None and math.isfinite(point.value):
+                        inside = point
+                    else:
+                        outside = e
+                if inside is not p:
+                    out.append(inside)
+        return out
+
+    def _track_boundary(self, T: pin.SE3, inside: Point, outside: Point) -> Point:
+        """Bisection over the track between an admissible posture and a better one that does
+        not clear: the admissible posture nearest the clearance limit (to ``tolerance``)."""
+        good, bad = inside, outside
+        while abs(_track_of(bad) - _track_of(good)) > self.options.tolerance:
+            point = self._at_track(T, good, 0.5 * (_track_of(good) + _track_of(bad)))
+            if self._clears(point, T):
+                good = point
+            else:
+                bad = point
+        return good
 
     def _track_points(self, T: pin.SE3, p: Point, tracks: Sequence[float]) -> list[Point]:
         """The postures at spin ``p.spin`` at every track position, continued outward from
@@ -842,6 +897,12 @@ def _move(p: Point, reference: Point | None = None) -> float:
     if reference is not None and p.track is not None and reference.track is not None:
         track = abs(p.track - reference.track)
     return abs(p.spin) + track
+
+
+def _track_of(p: Point) -> float:
+    """A track point's track position [m]."""
+    assert p.track is not None
+    return p.track
 
 
 def _ranked(points: Sequence[Point]) -> list[Point]:

@@ -14,8 +14,9 @@ axis through :math:`\\omega \\times v`):
 
 The elbow angle depends only on the elbow point's distance :math:`r` from axis 2 across it,
 :math:`r^2 = |e|^2 + |v|^2 + 2|e||v|\\cos\\gamma`; on a track that moves the arm base along a
-rail, :meth:`SingularityModel.track_interval` gives the rail positions whose :math:`r` keeps
-the elbow ``margin`` away from both singular values, the shoulder turning to face the wrist.
+rail, :meth:`SingularityModel.track_intervals` gives every run of rail positions whose :math:`r`
+keeps the elbow ``margin`` away from both singular values, the shoulder turning to face the
+wrist.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ __all__ = ["SingularityDistance", "SingularityModel", "condition_number"]
 
 _TRACK_SAMPLE = 1e-3  #: resolution of the track interval [m]
 _MODEL_MATCH = 1e-6  #: the planar reach model must give the arm's own elbow within this [m]
+_SHOULDER_AXIS = 1e-3  #: the elbow point this near the A1 axis ends a run (the shoulder flips) [m]
 
 
 class SingularityDistance(NamedTuple):
@@ -112,14 +114,31 @@ class SingularityModel:
     def track_interval(
         self, q: np.ndarray, T_base_tool: pin.SE3, track: int, margin: float, span: float
     ) -> tuple[float, float] | None:
-        """The rail positions ``[low, high]`` [m] around ``q[track]`` (within ``span`` and the
-        limits) at which the elbow point of the pose ``T_base_tool`` stays ``margin`` [rad] away
-        from the stretched and the folded elbow, the tool pose held (the arm's shoulder root
-        kept); ``None`` when the planar reach model does not hold for this arm (offsets across
-        the arm's plane) or ``q`` itself is not inside.
+        """The run of :meth:`track_intervals` that holds ``q[track]`` (``None``: the model does
+        not hold for this arm, or ``q`` itself is not inside)."""
+        runs = self.track_intervals(q, T_base_tool, track, margin, span)
+        e0 = float(q[track])
+        if runs is None:
+            return None
+        slack = _TRACK_SAMPLE
+        return next((run for run in runs if run[0] - slack <= e0 <= run[1] + slack), None)
+
+    def track_intervals(
+        self, q: np.ndarray, T_base_tool: pin.SE3, track: int, margin: float, span: float
+    ) -> list[tuple[float, float]] | None:
+        """Every run of rail positions ``[low, high]`` [m] within ``span`` of ``q[track]`` (and
+        the limits) at which the elbow point of the pose ``T_base_tool`` stays ``margin`` [rad]
+        away from the stretched and the folded elbow, the tool pose held and the arm's shoulder
+        root kept (the shoulder facing the elbow point, or facing away, as at ``q``), in rail
+        order; ``None`` when the planar reach model does not hold for this arm (offsets across
+        the arm's plane). The runs need not hold ``q[track]``: a target near the shoulder is
+        reached from either side of it along the rail, the folded elbow between.
 
         ``q`` must put the tool at ``T_base_tool``; the rail moves the arm base without turning
-        it (a prismatic joint before the arm)."""
+        it (a prismatic joint before the arm). The shoulder root is the same on either side of
+        the A2 axis (the elbow point's distance across it is :math:`|\\rho - a|` facing,
+        :math:`\\rho + a` facing away); it ends only where the elbow point crosses the A1
+        axis (:math:`\\rho = 0`, the shoulder singularity)."""
         if self.structure is None:
             return None
         r = self.robot
@@ -147,6 +166,8 @@ class SingularityModel:
         e0 = float(q[track])
         lo, hi = float(r.lower[track]), float(r.upper[track])
         lo, hi = max(lo, e0 - span), min(hi, e0 + span)
+        if hi < lo:
+            return []
         n = int(math.ceil((hi - lo) / _TRACK_SAMPLE)) + 1
         es = np.linspace(lo, hi, max(n, 2))
         h = h0[None, :] - (es - e0)[:, None] * _perp(w1, d)[None, :]
@@ -154,18 +175,19 @@ class SingularityModel:
         rho = np.linalg.norm(h, axis=1)
         rr = np.hypot(rho - a if front else rho + a, zz)
         cos_g = (rr**2 - E**2 - V**2) / (2.0 * E * V)
-        ok = np.abs(cos_g) <= math.cos(margin)
-        if front:
-            ok &= rho >= a  # the shoulder root stays in front
-        k0 = int(np.argmin(np.abs(es - e0)))
-        if not ok[k0]:
-            return None
-        i, j = k0, k0
-        while i > 0 and ok[i - 1]:
-            i -= 1
-        while j < len(es) - 1 and ok[j + 1]:
-            j += 1
-        return float(es[i]), float(es[j])
+        ok = (np.abs(cos_g) <= math.cos(margin)) & (rho > _SHOULDER_AXIS)
+        runs = []
+        k = 0
+        while k < len(es):
+            if not ok[k]:
+                k += 1
+                continue
+            i = k
+            while k + 1 < len(es) and ok[k + 1]:
+                k += 1
+            runs.append((float(es[i]), float(es[k])))
+            k += 1
+        return runs
 
 
 def _joint_of(robot: Robot, iq: int) -> int:
