@@ -6,15 +6,12 @@ import argparse
 import math
 
 from ._common import add_json_flag, add_quiet_flag, print_json
+from .catalog import BENCHES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bench posture``."""
-    p = sub.add_parser(
-        "posture",
-        help="stiffness-planned postures vs the programmed spin and a brute-force sweep "
-        "(0.05 deg; on a track cell 10 mm too)",
-    )
+    p = sub.add_parser("posture", help=BENCHES["posture"])
     p.add_argument("--cell", default="kr210_side", help="a cell with [joint_stiffness]")
     p.add_argument("--n", type=int, default=20, help="targets (default 20)")
     p.add_argument("--seed", type=int, default=0, help="seed of the targets")

@@ -77,7 +77,8 @@ BENCHES: dict[str, str] = {
     "accuracy": "the paper's calibration + angular-table experiment on virtual heads; errors vs "
     "the sensors' floor",
     "correct": "correct n synthetic targets end to end (target: <= 1 ms per target)",
-    "posture": "stiffness-planned postures vs the programmed spin and a 0.5 deg brute-force sweep",
+    "posture": "stiffness-planned postures vs the programmed spin and a brute-force sweep "
+    "(0.05 deg; on a track cell 10 mm too)",
     "sensors": "reading sets per second at given baud rates through the simulator, vs the line "
     "limit",
     "robot": "the online loop on the RSI / EGM simulators: rounds, tip, answer latency vs the "
