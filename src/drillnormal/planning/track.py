@@ -1,0 +1,176 @@
+"""The track search of one target on a track cell. The closed form's reach gives every run of
+track positions where the elbow keeps its margin (:meth:`SingularityModel.track_intervals`; a
+target near the shoulder is reached from both sides of it); a grid of at most ``track_step`` over
+each at the best spin, the admissible ends of the grid's admissible runs (joint margins, reach) by
+bisection, Brent's method around the best track point that clears, the clearance limit by
+bisection when the refined one does not clear, then the spin refined again there
+(:data:`TRACK_ROUNDS` rounds). When the programmed track position admits no spin, the spin grids
+at other track positions are searched, nearest first.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import minimize_scalar
+
+from .space import Found, Point, Window, best_of, ranked, track_of
+from .spin import SpinSearch
+
+__all__ = ["TRACK_ROUNDS", "TrackSearch"]
+
+TRACK_ROUNDS = 2  #: rounds of (track, then spin) on a track cell
+
+
+class TrackSearch(SpinSearch):
+    """The track search (and the spin search at other track positions) on a track cell."""
+
+    def _other_tracks(
+        self, T: pin.SE3, q_start: np.ndarray, bounds: Window, blocked: list[Found]
+    ) -> Found | None:
+        """The programmed track position admits no spin: the spin grids at other track
+        positions (``track_step`` apart, nearest first), the first that admits one."""
+        assert self.track_coordinate is not None
+        for e in self._track_grid(float(q_start[self.track_coordinate]), None)[1:]:
+            found = self._best_admissible(T, self.grid(T, q_start, e, bounds), bounds, blocked)
+            if found is not None:
+                return found
+        return None
+
+    def _track_grid(self, e0: float, runs: Sequence[Window] | None) -> list[float]:
+        """Track positions at most ``track_step`` apart over each of ``runs`` (its ends
+        included; default: the limits), within ``track_range`` of ``e0``; ``e0`` first, then
+        outward."""
+        o, k = self.options, self.track_coordinate
+        assert k is not None
+        lo = max(float(self.robot.lower[k]), e0 - o.track_range)
+        hi = min(float(self.robot.upper[k]), e0 + o.track_range)
+        values = {e0}
+        for a, b in [(lo, hi)] if runs is None else runs:
+            a, b = max(lo, a), min(hi, b)
+            if b < a:
+                continue
+            n = max(1, int(math.ceil((b - a) / o.track_step - 1e-9)))
+            values |= {float(v) for v in np.linspace(a, b, n + 1)}
+        return sorted(values, key=lambda e: (abs(e - e0), e))
+
+    def _search_track(self, T: pin.SE3, found: Found, bounds: Window, e0: float) -> Found:
+        """Rounds of: the track over every run of it where the elbow keeps its margin (the
+        closed form's reach, :meth:`SingularityModel.track_intervals`) at the spin found -- a
+        grid, the admissible ends of its admissible runs (joint margins, reach), then Brent's
+        method around the best grid point that clears, or the clearance limit when the refined
+        optimum does not clear --, then the spin refined at that track."""
+        o = self.options
+        k = self.track_coordinate
+        assert k is not None
+        for _ in range(TRACK_ROUNDS):
+            p, _c = found
+            assert p.q is not None and p.track is not None
+            span = 2.0 * o.track_range + abs(p.track - e0)
+            runs = self.singular.track_intervals(p.q, T, k, o.singularity_margin, span)
+            tracks = self._track_grid(e0, runs)
+            points = self._track_points(T, p, tracks)
+            points += self._track_edges(T, points)
+            best = found
+            ordered = sorted({track_of(q) for q in points})
+            for cand in ranked(points):
+                if cand.value >= best[0].value:
+                    break
+                if not self._clears(cand, T):
+                    continue
+                best = (cand, self._clearance(cand, T))
+                i = ordered.index(track_of(cand))
+                low, high = ordered[max(i - 1, 0)], ordered[min(i + 1, len(ordered) - 1)]
+                fine = self._refine_track(T, cand, low, high)
+                if fine is not cand:
+                    if not self._clears(fine, T):  # the optimum lies on the clearance limit
+                        fine = self._track_boundary(T, cand, fine)
+                    if fine is not cand and fine.value < cand.value:
+                        best = (fine, self._clearance(fine, T))
+                break
+            p = best[0]
+            low, high = max(p.spin - o.grid_step, bounds[0]), min(p.spin + o.grid_step, bounds[1])
+            fine = p if self._flat else self.refine(T, p, low, high)
+            if fine is not p and self._clears(fine, T):
+                best = (fine, self._clearance(fine, T))
+            if best[0] is found[0]:
+                break
+            found = best
+        return found
+
+    def _at_track(self, T: pin.SE3, ref: Point, e: float) -> Point:
+        """The posture at ``ref``'s spin and track ``e``, continued from ``ref``'s."""
+        assert ref.q is not None
+        return self.measure(Point(ref.spin, e, self.family(T, ref.q, e)(ref.spin, ref.q)))
+
+    def _track_edges(self, T: pin.SE3, points: Sequence[Point]) -> list[Point]:
+        """The admissible ends (to ``tolerance``, by bisection) of the track grid's admissible
+        runs where the objective falls toward the end: an optimum on a joint-margin limit or
+        the reach, which the grid and Brent's method inside the run would miss."""
+        ordered = sorted(points, key=track_of)
+        good = [p.q is not None and math.isfinite(p.value) for p in ordered]
+        out = []
+        for i, p in enumerate(ordered):
+            if not good[i]:
+                continue
+            for j, k in ((i - 1, i + 1), (i + 1, i - 1)):
+                if not 0 <= j < len(ordered) or good[j]:
+                    continue
+                if 0 <= k < len(ordered) and good[k] and ordered[k].value <= p.value:
+                    continue  # rising toward the end: no optimum there
+                inside, outside = p, track_of(ordered[j])
+                while abs(outside - track_of(inside)) > self.options.tolerance:
+                    e = 0.5 * (track_of(inside) + outside)
+                    point = self._at_track(T, inside, e)
+                    if point.q is not None and math.isfinite(point.value):
+                        inside = point
+                    else:
+                        outside = e
+                if inside is not p:
+                    out.append(inside)
+        return out
+
+    def _track_boundary(self, T: pin.SE3, inside: Point, outside: Point) -> Point:
+        """Bisection over the track between an admissible posture and a better one that does
+        not clear: the admissible posture nearest the clearance limit (to ``tolerance``)."""
+        good, bad = inside, outside
+        while abs(track_of(bad) - track_of(good)) > self.options.tolerance:
+            point = self._at_track(T, good, 0.5 * (track_of(good) + track_of(bad)))
+            if self._clears(point, T):
+                good = point
+            else:
+                bad = point
+        return good
+
+    def _track_points(self, T: pin.SE3, p: Point, tracks: Sequence[float]) -> list[Point]:
+        """The postures at spin ``p.spin`` at every track position, continued outward from
+        ``p``'s."""
+        assert p.q is not None and p.track is not None
+        out, e_p = [p], p.track
+        for direction in (1, -1):
+            ref = p.q
+            ahead = [e for e in tracks if (e - e_p) * direction > 0]
+            for e in sorted(ahead, key=lambda e: abs(e - e_p)):
+                q = self.family(T, ref, e)(p.spin, ref)
+                out.append(self.measure(Point(p.spin, e, q)))
+                ref = q if q is not None else ref
+        return out
+
+    def _refine_track(self, T: pin.SE3, best: Point, low: float, high: float) -> Point:
+        """Brent's method over the track in ``[low, high]`` at ``best``'s spin."""
+        assert best.q is not None
+        ref, spin = best.q, best.spin
+        seen: list[Point] = []
+
+        def value(e: float) -> float:
+            point = self.measure(Point(spin, float(e), self.family(T, ref, float(e))(spin, ref)))
+            seen.append(point)
+            return point.value if math.isfinite(point.value) else 1e300
+
+        if high - low > self.options.tolerance:
+            minimize_scalar(value, bounds=(low, high), method="bounded",
+                            options={"xatol": self.options.tolerance})  # fmt: skip
+        return best_of([best, *seen], best)
