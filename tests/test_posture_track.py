@@ -154,3 +154,68 @@ def test_the_track_intervals_against_the_ik_along_the_rail(track, planner, targe
                 assert elbow < margin + 1e-6
     reached = [e for e, keeps in connected.items() if keeps]
     assert here[0] <= min(reached) + 0.002 and max(reached) - 0.002 <= here[1]
+
+
+SIDE_SPIN_STEP = math.radians(2.0)  #: the side-head brute force's spin step [rad]
+SIDE_TRACK_STEP = 0.020  #: ... and its track step [m]
+
+
+def brute_force_2d(planner, robot, T, q) -> float:
+    """The least admissible |δ| over every track position at :data:`SIDE_TRACK_STEP` within
+    the track range and every spin at :data:`SIDE_SPIN_STEP` in the spin range (continued
+    outward from the programmed spin at each position), in the target's branch; the keep rule
+    applied. For a head whose drill axis is not A6's, where |δ| depends on the spin."""
+    stiffness = StiffnessModel(robot)
+    o = planner.options
+    e0 = float(q[0])
+    n = int(round(o.track_range / SIDE_TRACK_STEP))
+    spins = np.arange(SIDE_SPIN_STEP, o.spin_range + 1e-9, SIDE_SPIN_STEP)
+    best = math.inf
+    for e in e0 + SIDE_TRACK_STEP * np.arange(-n, n + 1):
+        if not robot.lower[0] <= e <= robot.upper[0]:
+            continue
+        q0 = planner.posture(T, 0.0, q, float(e))
+        if q0 is None:
+            continue
+        for direction in (1.0, -1.0):
+            ref = q0
+            for s in [0.0, *(direction * spins)]:
+                qs = planner.posture(T, float(s), ref, float(e))
+                if qs is None:
+                    continue
+                ref = qs
+                if stiffness.deflection(qs, o.thrust).distance < best:
+                    best = min(best, admissible(planner, robot, qs, T, stiffness))
+    keep = admissible(planner, robot, planner.posture(T, 0.0, q), T, stiffness)
+    if math.isfinite(keep) and not keep - best > planner.threshold(keep):
+        return keep
+    return best
+
+
+@pytest.fixture(scope="module")
+def side_track():
+    from drillnormal.bench.posture import random_cell
+
+    return random_cell("kr210_track", 1)
+
+
+@pytest.mark.parametrize("target", [4, 5])
+def test_a_spin_dependent_track_cell_is_searched_jointly(side_track, target) -> None:
+    """A side-mounted head on the track arm (``random_cell("kr210_track", 1)``): |δ| depends
+    on the spin, and the best spin at the best track position lies far from the programmed
+    track's best spin (targets 4 and 5 once planned 1.138x and 1.136x a 1 deg x 20 mm sweep,
+    alternating track and spin searches from there). Planned within 1 % of a 2-D brute force."""
+    planner = PosturePlanner(side_track, PostureOptions(objective="stiffness"))
+    T, q = bench_targets(side_track, target + 1)[target]
+    planned = planner.plan(T, q)
+    assert planned.ok, planned.detail
+    best = brute_force_2d(planner, side_track, T, q)
+    assert math.isfinite(best)
+    assert planned.deflection <= 1.01 * best, (planned.deflection, best)
+    assert abs(planned.track - q[0]) <= planner.options.track_range + 1e-9
+    assert planned.clearance.distance >= planner.options.clearance - 1e-12
+    assert planned.margin >= planner.options.margin - 1e-12
+    assert planned.singularity >= planner.options.singularity_margin - 1e-12
+    T_q = side_track.fk_tool(planned.q)
+    np.testing.assert_allclose(T_q.translation, T.translation, atol=1e-9)  # tip kept
+    assert T_q.rotation[:, 2] @ T.rotation[:, 2] > 1 - 1e-12  # drill axis kept

@@ -146,6 +146,8 @@ class PosturePlanner(TrackSearch):
                 found = self._other_tracks(T, q_start, (lo, hi), blocked)
             if found is not None:
                 found = self._search_track(T, found, (lo, hi), e0)  # type: ignore[arg-type]
+                if not self._flat:
+                    found = self._joint_search(T, q_start, found, (lo, hi), e0)  # type: ignore[arg-type]
         if keep is not None and self._clears(keep, T):
             if found is None or not keep.value - found[0].value > self.threshold(keep.value):
                 return self._planned(keep, self._clearance(keep, T), T, kept=True)

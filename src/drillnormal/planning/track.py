@@ -11,18 +11,22 @@ at other track positions are searched, nearest first.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
 from scipy.optimize import minimize_scalar
 
-from .space import Found, Point, Window, best_of, ranked, track_of
+from .space import TIE, Found, Point, Window, best_of, ranked, track_of
 from .spin import SpinSearch
 
-__all__ = ["TRACK_ROUNDS", "TrackSearch"]
+__all__ = ["JOINT_ROUNDS", "JOINT_STARTS", "PATTERN_MOVES", "TRACK_ROUNDS", "TrackSearch"]
 
 TRACK_ROUNDS = 2  #: rounds of (track, then spin) on a track cell
+JOINT_STARTS = 3  #: starts of the joint descent (a spin-dependent objective)
+JOINT_ROUNDS = 6  #: its largest number of rounds of (spin, then track)
+PATTERN_MOVES = 200  #: the largest number of moves of the compass search after it
+_DIRECTIONS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
 
 
 class TrackSearch(SpinSearch):
@@ -174,3 +178,113 @@ class TrackSearch(SpinSearch):
             minimize_scalar(value, bounds=(low, high), method="bounded",
                             options={"xatol": self.options.tolerance})  # fmt: skip
         return best_of([best, *seen], best)
+
+    # --- track and spin together (an objective that depends on the spin) -------------------------
+    def _joint_search(
+        self, T: pin.SE3, q_start: np.ndarray, found: Found, bounds: Window, e0: float
+    ) -> Found:
+        """Track and spin together: the spin grid at every track grid position (a 2-D grid over
+        the runs of ``found``'s reach), then coordinate descent from its best
+        :data:`JOINT_STARTS` distinct starts that clear; the best of those and ``found``."""
+        o, k = self.options, self.track_coordinate
+        p = found[0]
+        assert k is not None and p.q is not None and p.track is not None
+        span = 2.0 * o.track_range + abs(p.track - e0)
+        runs = self.singular.track_intervals(p.q, T, k, o.singularity_margin, span)
+        tracks = sorted(self._track_grid(e0, runs))
+        points = [x for e in tracks for x in self.grid(T, q_start, e, bounds)]
+        starts: list[Point] = []
+        for cand in ranked(points):
+            if len(starts) == JOINT_STARTS:
+                break
+            if any(_near(cand, s, o.grid_step, tracks) for s in starts):
+                continue
+            if self._clears(cand, T):
+                starts.append(cand)
+        best = found
+        for start in starts:
+            end = self._descend(T, (start, self._clearance(start, T)), bounds, tracks, e0)
+            if end[0].value < best[0].value - TIE * abs(best[0].value):
+                best = end
+        return best
+
+    def _descend(
+        self, T: pin.SE3, start: Found, bounds: Window, tracks: Sequence[float], e0: float
+    ) -> Found:
+        """Coordinate descent from ``start``: the spin (Brent's method within ``grid_step``,
+        the clearance limit by bisection), then the track (within the neighbouring grid
+        positions, likewise), for at most :data:`JOINT_ROUNDS` rounds or until no gain."""
+        o, k = self.options, self.track_coordinate
+        assert k is not None
+        lo = max(float(self.robot.lower[k]), e0 - o.track_range)
+        hi = min(float(self.robot.upper[k]), e0 + o.track_range)
+        cur = start
+        for _ in range(JOINT_ROUNDS):
+            before = cur[0].value
+            p = cur[0]
+            low, high = max(p.spin - o.grid_step, bounds[0]), min(p.spin + o.grid_step, bounds[1])
+            cur = self._better(T, cur, self.refine(T, p, low, high), self._boundary)
+            p = cur[0]
+            e = track_of(p)
+            below = [t for t in tracks if t < e - o.tolerance]
+            above = [t for t in tracks if t > e + o.tolerance]
+            low = max(below[-1] if below else e - o.track_step, lo)
+            high = min(above[0] if above else e + o.track_step, hi)
+            cur = self._better(T, cur, self._refine_track(T, p, low, high), self._track_boundary)
+            if not cur[0].value < before - TIE * abs(before):
+                break
+        return self._pattern(T, cur, bounds, (lo, hi))
+
+    def _pattern(self, T: pin.SE3, cur: Found, bounds: Window, span: Window) -> Found:
+        """A compass search over (spin, track) with the diagonals, from steps of a quarter
+        ``grid_step`` and ``track_step`` halved to ``tolerance``: it follows an optimum on a
+        clearance limit that runs across both (where the coordinate descent stops); at most
+        :data:`PATTERN_MOVES` moves."""
+        o = self.options
+        ds, de = 0.25 * o.grid_step, 0.25 * o.track_step
+        moves = 0
+        while (ds > o.tolerance or de > o.tolerance) and moves < PATTERN_MOVES:
+            p = cur[0]
+            assert p.q is not None
+            moved = False
+            for a, b in _DIRECTIONS:
+                s, e = p.spin + a * ds, track_of(p) + b * de
+                if not (bounds[0] <= s <= bounds[1] and span[0] <= e <= span[1]):
+                    continue
+                x = self.measure(Point(s, e, self.family(T, p.q, e)(s, p.q)))
+                if x.q is not None and x.value < p.value - TIE * abs(p.value):
+                    if self._clears(x, T):
+                        cur, moved = (x, self._clearance(x, T)), True
+                        moves += 1
+                        break
+            if not moved:
+                ds, de = 0.5 * ds, 0.5 * de
+        return cur
+
+    def _better(
+        self,
+        T: pin.SE3,
+        cur: Found,
+        fine: Point,
+        boundary: Callable[[pin.SE3, Point, Point], Point],
+    ) -> Found:
+        """``fine`` (a refinement of ``cur``'s point) if it is better and clears, else the
+        clearance limit between them when that is better, else ``cur``."""
+        p = cur[0]
+        if fine is p or fine.q is None or not fine.value < p.value:
+            return cur
+        if not self._clears(fine, T):
+            fine = boundary(T, p, fine)
+            if fine is p or not fine.value < p.value:
+                return cur
+        return fine, self._clearance(fine, T)
+
+
+def _near(a: Point, b: Point, step: float, tracks: Sequence[float]) -> bool:
+    """Whether two points of the 2-D grid are neighbours (one basin): spins within ``step``
+    (on the circle) and track positions adjacent in ``tracks`` or the same."""
+    d = abs(a.spin - b.spin) % (2.0 * math.pi)
+    if min(d, 2.0 * math.pi - d) > step * (1.0 + 1e-9):
+        return False
+    i, j = tracks.index(track_of(a)), tracks.index(track_of(b))
+    return abs(i - j) <= 1
