@@ -10,6 +10,19 @@ from drillnormal.head import PaperParameters, SensorHead, nominal_paper_head
 
 
 @pytest.fixture
+def free_port():
+    """A function giving a UDP port of 127.0.0.1 that is free now (bound, read, released)."""
+    import socket
+
+    def port() -> int:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            return int(s.getsockname()[1])
+
+    return port
+
+
+@pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261213)
 

@@ -28,14 +28,6 @@ NO_JUMP = np.deg2rad(
 )  # what the controller applied between two cycles (the correction: 1-3 deg)
 
 
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 # -- the pieces, against closed forms --------------------------------------------------------
 def test_tip_path_turns_about_the_tip_in_bounded_steps():
     rng = np.random.default_rng(3)
@@ -209,10 +201,10 @@ def _align_argv(port: int, urls, *more: str) -> list[str]:
 
 
 @pytest.mark.slow
-def test_cli_align_online_writes_a_log_per_round(tmp_path, capsys):
+def test_cli_align_online_writes_a_log_per_round(tmp_path, capsys, free_port):
     from drillnormal.cli import main
 
-    port = _free_port()
+    port = free_port()
     cell = _Cell("plane:tilt_deg=1.2,azimuth_deg=70", port)
     try:
         log = tmp_path / "rounds.csv"
@@ -229,10 +221,10 @@ def test_cli_align_online_writes_a_log_per_round(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_cli_dry_run_commands_nothing(capsys):
+def test_cli_dry_run_commands_nothing(capsys, free_port):
     from drillnormal.cli import main
 
-    port = _free_port()
+    port = free_port()
     cell = _Cell("plane:tilt_deg=1.0", port)
     try:
         code = main(_align_argv(port, cell.sensors.urls, "--dry-run"))
@@ -248,10 +240,10 @@ def test_cli_dry_run_commands_nothing(capsys):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("tilt", "code"), [(0.0, 0), (0.4, 1)])
-def test_cli_check_block_refuses_a_head_off_by_more_than_the_limit(tilt, code, capsys):
+def test_cli_check_block_refuses_a_head_off_by_more_than_the_limit(tilt, code, capsys, free_port):
     from drillnormal.cli import main
 
-    port = _free_port()
+    port = free_port()
     cell = _Cell(f"plane:tilt_deg={tilt}", port)
     try:
         got = main(_align_argv(port, cell.sensors.urls, "--check-block", "0"))

@@ -20,14 +20,6 @@ from drillnormal.robots import load_cell
 PATIENT = CorrectionLimits(max_missed=100)
 
 
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 class _Cell:
     """A driver and a simulator of ``cell`` (``sim_cell`` for the simulator when it differs)."""
 
@@ -174,10 +166,10 @@ def test_a_robot_with_encoder_jitter_settles():
 
 
 @pytest.mark.slow
-def test_the_robot_simulator_serves_one_correction_after_another():
+def test_the_robot_simulator_serves_one_correction_after_another(free_port):
     from drillnormal.cli import main
 
-    port = _free_port()
+    port = free_port()
     results: list[int] = []
 
     def two_sessions() -> None:
@@ -263,12 +255,12 @@ def test_bad_online_flags_exit_2_naming_the_flag(more, flag, capsys):
 
 
 @pytest.mark.slow
-def test_no_controller_is_waited_for_as_long_as_asked(capsys):
+def test_no_controller_is_waited_for_as_long_as_asked(capsys, free_port):
     from drillnormal.cli import main
 
     sensors = _sensors()
     try:
-        argv = ["align", "--robot", f"egm://127.0.0.1:{_free_port()}", "--cell", "irb6700"]
+        argv = ["align", "--robot", f"egm://127.0.0.1:{free_port()}", "--cell", "irb6700"]
         argv += [a for u in sensors.urls for a in ("--url", u)]
         t0 = time.monotonic()
         code = main([*argv, "--connect-s", "0.5"])
@@ -290,10 +282,10 @@ def _sensors():
 
 
 @pytest.mark.slow
-def test_a_dry_run_writes_its_log(tmp_path, capsys):
+def test_a_dry_run_writes_its_log(tmp_path, capsys, free_port):
     from drillnormal.cli import main
 
-    port = _free_port()
+    port = free_port()
     robot = load_cell("irb6700")
     sensors = _sensors()
     sim = start_simulator("egm", robot, robot.q_home, ("127.0.0.1", port))

@@ -35,6 +35,7 @@ __all__ = [
     "PostureSpace",
     "Window",
     "best_of",
+    "falling_ends",
     "flat",
     "manipulability",
     "ranked",
@@ -244,6 +245,27 @@ def track_of(p: Point) -> float:
     """A track point's track position [m]."""
     assert p.track is not None
     return p.track
+
+
+def falling_ends(
+    points: Sequence[Point], key: Callable[[Point], float]
+) -> list[tuple[Point, Point]]:
+    """The ends of a grid's admissible runs (ordered by ``key``) where the objective falls
+    toward the end: ``(the admissible end, its inadmissible neighbour)``. An optimum on a
+    joint-margin, singularity or reach limit lies between the two."""
+    ordered = sorted(points, key=key)
+    good = [p.q is not None and math.isfinite(p.value) for p in ordered]
+    out = []
+    for i, p in enumerate(ordered):
+        if not good[i]:
+            continue
+        for j, k in ((i - 1, i + 1), (i + 1, i - 1)):
+            if not 0 <= j < len(ordered) or good[j]:
+                continue
+            if 0 <= k < len(ordered) and good[k] and ordered[k].value <= p.value:
+                continue  # rising toward the end: no optimum there
+            out.append((p, ordered[j]))
+    return out
 
 
 def ranked(points: Sequence[Point]) -> list[Point]:

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import minimize_scalar
 
-from .space import TIE, Found, Point, PostureSpace, Window, best_of, flat, ranked
+from .space import TIE, Found, Point, PostureSpace, Window, best_of, falling_ends, flat, ranked
 
 __all__ = ["WINDOW_ITERATIONS", "WINDOW_SUBDIVISIONS", "SpinSearch"]
 
@@ -97,19 +97,9 @@ class SpinSearch(PostureSpace):
         """The admissible ends (to ``tolerance``, by bisection) of the grid's admissible runs
         where the objective falls toward the end: an optimum on a joint-margin or singularity
         limit, which the grid and Brent's method inside the run would miss."""
-        ordered = sorted(points, key=lambda p: p.spin)
-        good = [p.q is not None and math.isfinite(p.value) for p in ordered]
-        out = []
-        for i, p in enumerate(ordered):
-            if not good[i]:
-                continue
-            for j, k in ((i - 1, i + 1), (i + 1, i - 1)):
-                if not 0 <= j < len(ordered) or good[j]:
-                    continue
-                if 0 <= k < len(ordered) and good[k] and ordered[k].value <= p.value:
-                    continue  # rising toward the end: no optimum there
-                out.append(self._limit(T, p, ordered[j].spin))
-        return out
+        return [
+            self._limit(T, p, outside.spin) for p, outside in falling_ends(points, lambda p: p.spin)
+        ]
 
     def _windows(self, T: pin.SE3, points: Sequence[Point]) -> list[Point]:
         """Spins that clear between neighbouring grid points where one does not clear: the

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import minimize_scalar
 
-from .space import TIE, Found, Point, Window, best_of, ranked, track_of
+from .space import TIE, Found, Point, Window, best_of, falling_ends, ranked, track_of
 from .spin import SpinSearch
 
 __all__ = ["JOINT_ROUNDS", "JOINT_STARTS", "PATTERN_MOVES", "TRACK_ROUNDS", "TrackSearch"]
@@ -114,27 +114,18 @@ class TrackSearch(SpinSearch):
         """The admissible ends (to ``tolerance``, by bisection) of the track grid's admissible
         runs where the objective falls toward the end: an optimum on a joint-margin limit or
         the reach, which the grid and Brent's method inside the run would miss."""
-        ordered = sorted(points, key=track_of)
-        good = [p.q is not None and math.isfinite(p.value) for p in ordered]
         out = []
-        for i, p in enumerate(ordered):
-            if not good[i]:
-                continue
-            for j, k in ((i - 1, i + 1), (i + 1, i - 1)):
-                if not 0 <= j < len(ordered) or good[j]:
-                    continue
-                if 0 <= k < len(ordered) and good[k] and ordered[k].value <= p.value:
-                    continue  # rising toward the end: no optimum there
-                inside, outside = p, track_of(ordered[j])
-                while abs(outside - track_of(inside)) > self.options.tolerance:
-                    e = 0.5 * (track_of(inside) + outside)
-                    point = self._at_track(T, inside, e)
-                    if point.q is not None and math.isfinite(point.value):
-                        inside = point
-                    else:
-                        outside = e
-                if inside is not p:
-                    out.append(inside)
+        for p, beyond in falling_ends(points, track_of):
+            inside, outside = p, track_of(beyond)
+            while abs(outside - track_of(inside)) > self.options.tolerance:
+                e = 0.5 * (track_of(inside) + outside)
+                point = self._at_track(T, inside, e)
+                if point.q is not None and math.isfinite(point.value):
+                    inside = point
+                else:
+                    outside = e
+            if inside is not p:
+                out.append(inside)
         return out
 
     def _track_boundary(self, T: pin.SE3, inside: Point, outside: Point) -> Point:
