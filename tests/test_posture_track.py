@@ -199,12 +199,15 @@ def side_track():
     return random_cell("kr210_track", 1)
 
 
-@pytest.mark.parametrize("target", [4, 5])
+@pytest.mark.parametrize("target", [4, 5, 8, 18])
 def test_a_spin_dependent_track_cell_is_searched_jointly(side_track, target) -> None:
     """A side-mounted head on the track arm (``random_cell("kr210_track", 1)``): |δ| depends
     on the spin, and the best spin at the best track position lies far from the programmed
     track's best spin (targets 4 and 5 once planned 1.138x and 1.136x a 1 deg x 20 mm sweep,
-    alternating track and spin searches from there). Planned within 1 % of a 2-D brute force."""
+    alternating track and spin searches from there). Targets 8 and 18 (once 1.077x and 1.070x,
+    the joint search's starts all clearing grid points): the optimum on a clearance limit that
+    runs obliquely across spin and track, in a clear strip narrower than the 2-D grid, reached
+    from a start on that limit. Planned within 1 % of a 2-D brute force."""
     planner = PosturePlanner(side_track, PostureOptions(objective="stiffness"))
     T, q = bench_targets(side_track, target + 1)[target]
     planned = planner.plan(T, q)

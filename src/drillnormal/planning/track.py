@@ -20,13 +20,22 @@ from scipy.optimize import minimize_scalar
 from .space import TIE, Found, Point, Window, best_of, falling_ends, ranked, track_of
 from .spin import SpinSearch
 
-__all__ = ["JOINT_ROUNDS", "JOINT_STARTS", "PATTERN_MOVES", "TRACK_ROUNDS", "TrackSearch"]
+__all__ = [
+    "JOINT_ROUNDS",
+    "JOINT_STARTS",
+    "LIMIT_STARTS",
+    "PATTERN_MOVES",
+    "TRACK_ROUNDS",
+    "TrackSearch",
+]
 
 TRACK_ROUNDS = 2  #: rounds of (track, then spin) on a track cell
 JOINT_STARTS = 3  #: starts of the joint descent (a spin-dependent objective)
 JOINT_ROUNDS = 6  #: its largest number of rounds of (spin, then track)
+LIMIT_STARTS = 2  #: its starts on the clearance limit (the optimum in a narrow clear strip)
 PATTERN_MOVES = 200  #: the largest number of moves of the compass search after it
 _DIRECTIONS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
+_KNIGHT = ((1, 2), (1, -2), (-1, 2), (-1, -2), (2, 1), (2, -1), (-2, 1), (-2, -1))  # see _pattern
 
 
 class TrackSearch(SpinSearch):
@@ -176,7 +185,10 @@ class TrackSearch(SpinSearch):
     ) -> Found:
         """Track and spin together: the spin grid at every track grid position (a 2-D grid over
         the runs of ``found``'s reach), then coordinate descent from its best
-        :data:`JOINT_STARTS` distinct starts that clear; the best of those and ``found``."""
+        :data:`JOINT_STARTS` distinct starts that clear and from up to :data:`LIMIT_STARTS` on
+        the clearance limit (:meth:`_limit_starts`), the compass search from each new basin it
+        ends in, and the knight's moves as well from the best (:meth:`_pattern`); the best of
+        those and ``found``."""
         o, k = self.options, self.track_coordinate
         p = found[0]
         assert k is not None and p.q is not None and p.track is not None
@@ -192,23 +204,79 @@ class TrackSearch(SpinSearch):
                 continue
             if self._clears(cand, T):
                 starts.append(cand)
+        starts += self._limit_starts(T, points, starts, tracks)
+        lo = max(float(self.robot.lower[k]), e0 - o.track_range)
+        hi = min(float(self.robot.upper[k]), e0 + o.track_range)
         best = found
+        ends: list[Point] = []
+        seen: dict[tuple[float, float, float, float], Point] = {}
         for start in starts:
-            end = self._descend(T, (start, self._clearance(start, T)), bounds, tracks, e0)
+            end = self._descend(T, (start, self._clearance(start, T)), bounds, tracks, (lo, hi))
+            if not any(_close(end[0], x, 0.125 * o.grid_step, 0.125 * o.track_step) for x in ends):
+                ends.append(end[0])  # a new basin: the pattern search from there
+                end = self._pattern(T, end, bounds, (lo, hi), _DIRECTIONS, seen)
             if end[0].value < best[0].value - TIE * abs(best[0].value):
                 best = end
+        if best is not found:  # along a limit that runs obliquely: the knight's moves as well
+            best = self._pattern(T, best, bounds, (lo, hi), _DIRECTIONS + _KNIGHT, seen)
         return best
 
+    def _limit_starts(
+        self, T: pin.SE3, points: Sequence[Point], starts: Sequence[Point], tracks: Sequence[float]
+    ) -> list[Point]:
+        """Starts on the clearance limit: a grid point that does not clear but beats every
+        start, next to one that clears (the same spin at a neighbouring track position, or the
+        same track at a neighbouring spin) -- an optimum on a clearance limit that runs across
+        both, in a strip narrower than the grid. The pairs in order of the objective
+        interpolated to the limit (linearly in the clearance); the limit between the best
+        :data:`LIMIT_STARTS` distinct pairs by bisection, kept where it beats every start."""
+        o = self.options
+        top = min((s.value for s in starts), default=math.inf)
+        good = [p for p in points if p.q is not None and math.isfinite(p.value)]
+        by_track: dict[float, list[Point]] = {}
+        for p in good:
+            by_track.setdefault(track_of(p), []).append(p)
+        pairs: list[tuple[float, Point, Point]] = []
+        for a in good:
+            if not a.value < top - TIE * abs(top) or self._clears(a, T):
+                continue
+            i = tracks.index(track_of(a))
+            near = [p for j in (i - 1, i + 1) if 0 <= j < len(tracks)
+                    for p in by_track.get(tracks[j], []) if p.spin == a.spin]  # fmt: skip
+            near += [p for p in by_track[track_of(a)]
+                     if 0 < abs(p.spin - a.spin) <= 1.5 * o.grid_step]  # fmt: skip
+            ca = self._clearance(a, T).distance
+            for b in near:
+                if not self._clears(b, T):
+                    continue
+                cb = self._clearance(b, T).distance
+                t = (cb - o.clearance) / (cb - ca)
+                pairs.append((b.value + t * (a.value - b.value), a, b))
+        out: list[Point] = []
+        chosen: list[Point] = []
+        for _est, a, b in sorted(pairs, key=lambda x: x[0]):
+            if len(chosen) == LIMIT_STARTS:
+                break
+            if any(_near(a, c, o.grid_step, tracks) for c in chosen):
+                continue
+            chosen.append(a)
+            if a.spin == b.spin:
+                edge = self._track_boundary(T, b, a)
+            else:
+                edge = self._boundary(T, b, a)
+            if edge is not b and edge.value < top - TIE * abs(top):
+                out.append(edge)
+        return out
+
     def _descend(
-        self, T: pin.SE3, start: Found, bounds: Window, tracks: Sequence[float], e0: float
+        self, T: pin.SE3, start: Found, bounds: Window, tracks: Sequence[float], span: Window
     ) -> Found:
         """Coordinate descent from ``start``: the spin (Brent's method within ``grid_step``,
         the clearance limit by bisection), then the track (within the neighbouring grid
-        positions, likewise), for at most :data:`JOINT_ROUNDS` rounds or until no gain."""
-        o, k = self.options, self.track_coordinate
-        assert k is not None
-        lo = max(float(self.robot.lower[k]), e0 - o.track_range)
-        hi = min(float(self.robot.upper[k]), e0 + o.track_range)
+        positions and ``span``, likewise), for at most :data:`JOINT_ROUNDS` rounds or until no
+        gain."""
+        o = self.options
+        lo, hi = span
         cur = start
         for _ in range(JOINT_ROUNDS):
             before = cur[0].value
@@ -224,30 +292,49 @@ class TrackSearch(SpinSearch):
             cur = self._better(T, cur, self._refine_track(T, p, low, high), self._track_boundary)
             if not cur[0].value < before - TIE * abs(before):
                 break
-        return self._pattern(T, cur, bounds, (lo, hi))
+        return cur
 
-    def _pattern(self, T: pin.SE3, cur: Found, bounds: Window, span: Window) -> Found:
-        """A compass search over (spin, track) with the diagonals, from steps of a quarter
-        ``grid_step`` and ``track_step`` halved to ``tolerance``: it follows an optimum on a
-        clearance limit that runs across both (where the coordinate descent stops); at most
-        :data:`PATTERN_MOVES` moves."""
+    def _pattern(
+        self,
+        T: pin.SE3,
+        cur: Found,
+        bounds: Window,
+        span: Window,
+        directions: Sequence[tuple[int, int]],
+        seen: dict[tuple[float, float, float, float], Point],
+    ) -> Found:
+        """A compass search over (spin, track) in ``directions`` (steps in units of a quarter
+        ``grid_step`` and ``track_step``, halved to ``tolerance``; the last successful
+        direction tried first): it follows an optimum on a limit that runs across both (where
+        the coordinate descent stops); at most :data:`PATTERN_MOVES` moves. The knight's moves
+        of ``directions`` (:data:`_KNIGHT`, a limit at a shallower slope than the diagonals)
+        only where one of the others is blocked (inadmissible, or better but not clearing).
+        ``seen`` holds the postures evaluated, by (from, to)."""
         o = self.options
         ds, de = 0.25 * o.grid_step, 0.25 * o.track_step
-        moves = 0
+        moves, last = 0, _DIRECTIONS[0]
         while (ds > o.tolerance or de > o.tolerance) and moves < PATTERN_MOVES:
             p = cur[0]
             assert p.q is not None
-            moved = False
-            for a, b in _DIRECTIONS:
+            moved = blocked = False
+            for a, b in (last, *(d for d in directions if d != last)):
+                if (a, b) in _KNIGHT and (a, b) != last and not blocked:
+                    break  # no limit in the way: the compass is enough
                 s, e = p.spin + a * ds, track_of(p) + b * de
                 if not (bounds[0] <= s <= bounds[1] and span[0] <= e <= span[1]):
                     continue
-                x = self.measure(Point(s, e, self.family(T, p.q, e)(s, p.q)))
-                if x.q is not None and x.value < p.value - TIE * abs(p.value):
+                key = (p.spin, track_of(p), s, e)
+                if key not in seen:
+                    seen[key] = self.measure(Point(s, e, self.family(T, p.q, e)(s, p.q)))
+                x = seen[key]
+                if x.q is None or not math.isfinite(x.value):
+                    blocked = True
+                elif x.value < p.value - TIE * abs(p.value):
                     if self._clears(x, T):
-                        cur, moved = (x, self._clearance(x, T)), True
+                        cur, moved, last = (x, self._clearance(x, T)), True, (a, b)
                         moves += 1
                         break
+                    blocked = True
             if not moved:
                 ds, de = 0.5 * ds, 0.5 * de
         return cur
@@ -269,6 +356,11 @@ class TrackSearch(SpinSearch):
             if fine is p or not fine.value < p.value:
                 return cur
         return fine, self._clearance(fine, T)
+
+
+def _close(a: Point, b: Point, spin: float, track: float) -> bool:
+    """Whether two points lie within ``spin`` and ``track`` of each other."""
+    return abs(a.spin - b.spin) <= spin and abs(track_of(a) - track_of(b)) <= track
 
 
 def _near(a: Point, b: Point, step: float, tracks: Sequence[float]) -> bool:
