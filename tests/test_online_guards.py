@@ -313,3 +313,34 @@ def test_a_sensor_url_without_host_or_port_exits_2(url, capsys):
     assert main(["sensors", "read", "--url", url, *others]) == 2
     err = capsys.readouterr().err
     assert "--url" in err and "HOST:PORT" in err and "Traceback" not in err
+
+
+def test_axes_that_jump_between_two_messages_make_the_driver_hold():
+    """A hand-written controller reports A1 30 deg away from one message to the next: no arm
+    moves so fast; the driver holds, and its answers stay where they were."""
+    from drillnormal.drivers.connect import rsi_config_path
+    from drillnormal.drivers.rsi import RsiDriver
+    from drillnormal.drivers.rsi_config import read_rsi_config
+
+    driver = RsiDriver(
+        "127.0.0.1", 0, read_rsi_config(rsi_config_path("axis")), cycle=0.012, limits=PATIENT
+    )
+    peer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    peer.settimeout(2.0)
+
+    def exchange(a1: float, ipoc: int) -> str:
+        axes = f'A1="{a1}" A2="-90" A3="90" A4="0" A5="30" A6="0"'
+        rob = '<Rob TYPE="KUKA"><RIst X="0" Y="0" Z="0" A="0" B="0" C="0"/>'
+        rob += f'<AIPos {axes}/><Delay D="0"/><IPOC>{ipoc}</IPOC></Rob>'
+        peer.sendto(rob.encode(), driver.address)
+        return peer.recvfrom(65535)[0].decode()
+
+    try:
+        first = exchange(10.0, 100)
+        assert driver.stopped is None
+        jumped = exchange(40.0, 112)
+        assert driver.stopped is not None and "implausible" in driver.stopped
+        assert jumped.split("<AK ")[1].split("/>")[0] == first.split("<AK ")[1].split("/>")[0]
+    finally:
+        peer.close()
+        driver.close()

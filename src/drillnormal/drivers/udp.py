@@ -29,6 +29,8 @@ __all__ = ["UdpDriver", "parse_address", "restore_switch_interval", "switch_inte
 SETTLE_TOL = float(np.deg2rad(0.001))  #: axis motion per message of a robot standing still [rad]
 FOLLOW_TOL = float(np.deg2rad(0.01))  #: a settled robot's largest distance to the target [rad]
 MAX_LAG = float(np.deg2rad(1.0))  #: a moving robot's largest lag behind the value sent [rad]
+#: faster than any industrial robot's axis: a message showing more is not the robot's motion
+MAX_AXIS_SPEED = float(np.deg2rad(500.0))  # [rad/s]
 
 _switching: list[float] = []  # the interpreter's switch interval before the first driver
 
@@ -329,6 +331,13 @@ class UdpDriver:
         if old is not None:
             moved = float(np.max(np.abs(state.q - old.q)))
             self._still = self._still + 1 if moved < self.settle_tol else 0
+            bound = MAX_AXIS_SPEED * max(state.t - old.t, self.cycle)
+            if moved > bound and self._stopped is None:
+                self._hold(
+                    f"implausible message from the robot: an axis moved {np.rad2deg(moved):.3f} "
+                    f"deg since its last message (at {np.rad2deg(MAX_AXIS_SPEED):g} deg/s, at "
+                    f"most {np.rad2deg(bound):.3f} deg)"
+                )
         lag = self._gap(state)
         if lag > self.max_lag and self._stopped is None:
             self._hold(
