@@ -198,21 +198,11 @@ def test_huge_obstacles_and_stray_posture_flags_are_refused(tmp_path, capsys) ->
     )
     with pytest.raises(InputError, match="pose"):
         load_cell(cell)
-    from drillnormal.io.programfile import POSE_COLUMNS
-    from drillnormal.io.tables import write_table
+    from test_program_config import write_program_files
 
     robot = load_cell("kr210_side")
     program, h = program_rows(robot, 2, np.random.default_rng(1))
-    rows = [
-        {"id": i, **dict(zip(POSE_COLUMNS, [*(program.xyz[k] * 1e3), *np.rad2deg(program.abc[k])]))}
-        for k, i in enumerate(program.ids)
-    ]
-    write_table(tmp_path / "p.csv", ["id", *POSE_COLUMNS], rows)
-    hm = [
-        {"id": i, **{f"h{k + 1}_mm": h[j, k] * 1e3 for k in range(4)}}
-        for j, i in enumerate(program.ids)
-    ]
-    write_table(tmp_path / "m.csv", ["id", "h1_mm", "h2_mm", "h3_mm", "h4_mm"], hm)
+    write_program_files(tmp_path, program, h)
     args = ["correct", "--cell", "kr210_side", "--program", str(tmp_path / "p.csv")]
     args += ["--readings", str(tmp_path / "m.csv"), "--out", str(tmp_path / "c.csv")]
     assert main([*args, "--spin-range-deg", "-3"]) == 2

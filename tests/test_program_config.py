@@ -30,6 +30,26 @@ def program_of(robot: Robot, qs: list[np.ndarray], extra: list[dict[str, str]] |
     return DrillProgram(ids, xyz, abc, tuple(extra), columns)
 
 
+def write_program_csv(path, program: DrillProgram) -> None:
+    """The program as the CSV users write: id, x_mm..c_deg."""
+    rows = [
+        {"id": i, **dict(zip(POSE_COLUMNS, [*(program.xyz[k] * 1e3), *np.rad2deg(program.abc[k])]))}
+        for k, i in enumerate(program.ids)
+    ]
+    write_table(path, ["id", *POSE_COLUMNS], rows)
+
+
+def write_program_files(folder, program: DrillProgram, h: np.ndarray) -> tuple:
+    """``p.csv`` (the program) and ``m.csv`` (readings ``h`` (n, 4) [m], in mm) in ``folder``."""
+    write_program_csv(folder / "p.csv", program)
+    readings = [
+        {"id": i, **{f"h{k + 1}_mm": h[j, k] * 1e3 for k in range(4)}}
+        for j, i in enumerate(program.ids)
+    ]
+    write_table(folder / "m.csv", ["id", "h1_mm", "h2_mm", "h3_mm", "h4_mm"], readings)
+    return folder / "p.csv", folder / "m.csv"
+
+
 def tilted_readings(robot: Robot, n: int, tilt_deg: float, rng: np.random.Generator) -> np.ndarray:
     """Readings of a surface through every tip, tilted by ``tilt_deg`` in a random direction."""
     phi = rng.uniform(0, 2 * np.pi, n)

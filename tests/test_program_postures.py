@@ -16,7 +16,7 @@ from drillnormal.planning import PostureOptions, StiffnessModel
 from drillnormal.program.correct import correct_program
 from drillnormal.program.postures import plan_postures
 from drillnormal.robots import Obstacle, Robot, load_cell
-from test_program_config import program_of, tilted_readings
+from test_program_config import program_of, tilted_readings, write_program_files
 
 
 def test_planned_program_keeps_tips_axes_and_branch(rng) -> None:
@@ -78,8 +78,6 @@ def test_cli_correct_with_posture_planning(tmp_path, rng) -> None:
     import csv
 
     from drillnormal.cli import main
-    from drillnormal.io.programfile import POSE_COLUMNS
-    from drillnormal.io.tables import write_table
 
     robot = load_cell("kr210_side")
     qs = [
@@ -87,16 +85,7 @@ def test_cli_correct_with_posture_planning(tmp_path, rng) -> None:
         for _ in range(6)
     ]
     program = program_of(robot, qs)
-    rows = [
-        {"id": i, **dict(zip(POSE_COLUMNS, [*(program.xyz[k] * 1e3), *np.rad2deg(program.abc[k])]))}
-        for k, i in enumerate(program.ids)
-    ]
-    write_table(tmp_path / "p.csv", ["id", *POSE_COLUMNS], rows)
-    h = tilted_readings(robot, len(qs), 1.0, rng) * 1e3
-    readings = [
-        {"id": i, **{f"h{k + 1}_mm": h[j, k] for k in range(4)}} for j, i in enumerate(program.ids)
-    ]
-    write_table(tmp_path / "m.csv", ["id", "h1_mm", "h2_mm", "h3_mm", "h4_mm"], readings)
+    write_program_files(tmp_path, program, tilted_readings(robot, len(qs), 1.0, rng))
     out = tmp_path / "c.csv"
     args = ["correct", "--cell", "kr210_side", "--program", str(tmp_path / "p.csv")]
     args += ["--readings", str(tmp_path / "m.csv"), "--out", str(out), "--json", "--quiet"]

@@ -74,14 +74,9 @@ def test_study_on_a_dask_local_cluster(program):
 
 
 def test_study_cli_json_and_plots(tmp_path, capsys, program):
-    from drillnormal.io.programfile import POSE_COLUMNS
-    from drillnormal.io.tables import write_table
+    from test_program_config import write_program_csv
 
-    rows = [
-        {"id": t, **dict(zip(POSE_COLUMNS, [*(program.xyz[i] * 1e3), *np.rad2deg(program.abc[i])]))}
-        for i, t in enumerate(program.ids)
-    ]
-    write_table(tmp_path / "p.csv", ["id", *POSE_COLUMNS], rows)
+    write_program_csv(tmp_path / "p.csv", program)
     code = main(
         [
             "study",

@@ -512,10 +512,8 @@ def test_view_of_a_planned_program_draws_obstacles_and_deflection(tmp_path, monk
     import csv
 
     import drillnormal.viz as viz
-    from drillnormal.io.programfile import POSE_COLUMNS
-    from drillnormal.io.tables import write_table
     from drillnormal.viz.scene import PLANNED_MARKER_RADIUS
-    from test_program_config import program_of, tilted_readings
+    from test_program_config import program_of, tilted_readings, write_program_files
 
     rng = np.random.default_rng(3)
     robot = load_cell("kr210_side")
@@ -524,16 +522,7 @@ def test_view_of_a_planned_program_draws_obstacles_and_deflection(tmp_path, monk
         for _ in range(5)
     ]
     program = program_of(robot, qs)
-    rows = [
-        {"id": i, **dict(zip(POSE_COLUMNS, [*(program.xyz[k] * 1e3), *np.rad2deg(program.abc[k])]))}
-        for k, i in enumerate(program.ids)
-    ]
-    write_table(tmp_path / "p.csv", ["id", *POSE_COLUMNS], rows)
-    h = tilted_readings(robot, len(qs), 1.0, rng) * 1e3
-    readings = [
-        {"id": i, **{f"h{k + 1}_mm": h[j, k] for k in range(4)}} for j, i in enumerate(program.ids)
-    ]
-    write_table(tmp_path / "m.csv", ["id", "h1_mm", "h2_mm", "h3_mm", "h4_mm"], readings)
+    write_program_files(tmp_path, program, tilted_readings(robot, len(qs), 1.0, rng))
     out = tmp_path / "c.csv"
     files = ["--cell", "kr210_side", "--readings", str(tmp_path / "m.csv")]
     assert main(["correct", *files, "--program", str(tmp_path / "p.csv"), "--out", str(out),

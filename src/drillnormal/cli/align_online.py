@@ -148,8 +148,14 @@ def _finish(args: argparse.Namespace, plan: Any, out: dict[str, Any], kind: Any,
         if kind == "json":
             text = json.dumps(to_jsonable(out), indent=2) + "\n"
         else:
+            import csv
+            import io
+
             keys = [k for k, v in out.items() if not isinstance(v, (list, dict))]
-            text = ",".join(keys) + "\n" + ",".join(str(out[k]) for k in keys) + "\n"
+            buf = io.StringIO()
+            w = csv.writer(buf, lineterminator="\n")
+            w.writerows([keys, [out[k] for k in keys]])
+            text = buf.getvalue()
         plan.write(args.log, text)
         plan.commit()
     return code
