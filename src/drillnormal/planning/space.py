@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from scipy.optimize import minimize_scalar
 
 from ..errors import InputError
 from ..ik import IKOptions, IKSolver
@@ -150,6 +151,24 @@ class PostureSpace:
             return None if q_arm is None else analytic.with_arm_angles(q_branch, q_arm)
 
         return closed
+
+    def brent(
+        self, best: Point, low: float, high: float, point_at: Callable[[float], Point]
+    ) -> Point:
+        """The objective's minimum over one coordinate in ``[low, high]`` (Brent's bounded
+        method, to ``tolerance``), ``point_at(x)`` giving the posture at ``x``; ``best`` if
+        nothing there is better."""
+        seen: list[Point] = []
+
+        def value(x: float) -> float:
+            point = self.measure(point_at(float(x)))
+            seen.append(point)
+            return point.value if math.isfinite(point.value) else 1e300
+
+        if high - low > self.options.tolerance:
+            minimize_scalar(value, bounds=(low, high), method="bounded",
+                            options={"xatol": self.options.tolerance})  # fmt: skip
+        return best_of([best, *seen], best)
 
     def measure(self, point: Point) -> Point:
         """Fill in the figures of a posture (not its clearance) and its objective value

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import minimize_scalar
 
-from .space import TIE, Found, Point, PostureSpace, Window, best_of, falling_ends, flat, ranked
+from .space import TIE, Found, Point, PostureSpace, Window, falling_ends, flat, ranked
 
 __all__ = ["WINDOW_ITERATIONS", "WINDOW_SUBDIVISIONS", "SpinSearch"]
 
@@ -65,17 +65,7 @@ class SpinSearch(PostureSpace):
         assert best.q is not None
         ref = best.q
         family = self.family(T, ref, best.track)
-        seen: list[Point] = []
-
-        def value(s: float) -> float:
-            point = self.measure(Point(float(s), best.track, family(float(s), ref)))
-            seen.append(point)
-            return point.value if math.isfinite(point.value) else 1e300
-
-        if high - low > self.options.tolerance:
-            minimize_scalar(value, bounds=(low, high), method="bounded",
-                            options={"xatol": self.options.tolerance})  # fmt: skip
-        return best_of([best, *seen], best)
+        return self.brent(best, low, high, lambda s: Point(s, best.track, family(s, ref)))
 
     def _boundary(self, T: pin.SE3, inside: Point, outside: Point) -> Point:
         """Bisection between an admissible posture and a better one that does not clear: the

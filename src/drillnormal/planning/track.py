@@ -15,9 +15,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 import pinocchio as pin
-from scipy.optimize import minimize_scalar
 
-from .space import TIE, Found, Point, Window, best_of, falling_ends, ranked, track_of
+from .space import TIE, Found, Point, Window, falling_ends, ranked, track_of
 from .spin import SpinSearch
 
 __all__ = [
@@ -167,17 +166,9 @@ class TrackSearch(SpinSearch):
         """Brent's method over the track in ``[low, high]`` at ``best``'s spin."""
         assert best.q is not None
         ref, spin = best.q, best.spin
-        seen: list[Point] = []
-
-        def value(e: float) -> float:
-            point = self.measure(Point(spin, float(e), self.family(T, ref, float(e))(spin, ref)))
-            seen.append(point)
-            return point.value if math.isfinite(point.value) else 1e300
-
-        if high - low > self.options.tolerance:
-            minimize_scalar(value, bounds=(low, high), method="bounded",
-                            options={"xatol": self.options.tolerance})  # fmt: skip
-        return best_of([best, *seen], best)
+        return self.brent(
+            best, low, high, lambda e: Point(spin, e, self.family(T, ref, e)(spin, ref))
+        )
 
     # --- track and spin together (an objective that depends on the spin) -------------------------
     def _joint_search(
